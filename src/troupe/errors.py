@@ -1,0 +1,10 @@
+"""The one exception type for mistakes a user can fix.
+
+Anything raised as :class:`TroupeError` reaches the user as a single line
+``troupe: error: <message>`` with exit status 2 (see :mod:`troupe.cli`). Every
+other exception is a bug in troupe and keeps its traceback.
+"""
+
+
+class TroupeError(Exception):
+    """A user-facing error: bad input, a missing file, an impossible request."""

@@ -1,0 +1,53 @@
+"""Crash-safe file writing: write to a temporary name beside the target, then rename.
+
+A kill at any moment leaves either the old file or the complete new one, never a
+half-written file at the output path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+from troupe.errors import TroupeError
+
+
+def check_output_path(path: str | os.PathLike, overwrite: bool = True) -> Path:
+    """Return ``path`` as a Path after checking it can be written.
+
+    Raises TroupeError if the parent folder does not exist, or if the file exists
+    and ``overwrite`` is False.
+    """
+    out = Path(path)
+    if out.exists() and not overwrite:
+        raise TroupeError(f"{out} already exists; pass --overwrite to replace it")
+    if out.is_dir():
+        raise TroupeError(f"{out} is a folder; give a file name")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise TroupeError(f"folder {parent} does not exist; create it first")
+    return out
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    The temporary file keeps the target's suffix (so tools that look at the
+    extension, such as ffmpeg or numpy.savez, behave). On any exception the
+    temporary file is removed and the target is left untouched.
+    """
+    out = check_output_path(path, overwrite)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=f".tmp{out.suffix}", dir=out.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
