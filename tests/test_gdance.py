@@ -1,0 +1,149 @@
+import pickle
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from troupe import audio
+from troupe.data import gdance
+from troupe.data.windows import GroupWindowDataset, WindowConfig, collate, window_starts
+from troupe.errors import TroupeError
+from troupe.motion import MotionLayout
+
+
+def test_reads_back_every_split(small_dataset):
+    total = 0
+    for split in ("train", "val", "test"):
+        seqs = gdance.load_split(small_dataset, split, progress=False)
+        for seq in seqs:
+            assert seq.smpl_poses.shape == (seq.num_dancers, seq.num_frames, 72)
+            assert seq.root_trans.shape == (seq.num_dancers, seq.num_frames, 3)
+            assert seq.music.features.shape == (seq.num_frames, audio.FEATURE_DIM)
+            assert seq.num_frames == 300 and seq.fps == 30
+            assert len(seq.music.beat_frames) > 5
+            assert seq.joints().shape == (seq.num_dancers, 300, 24, 3)
+        total += len(seqs)
+    assert total == 5
+
+
+def test_features_are_cached_by_content(small_dataset, monkeypatch, tmp_path):
+    wav = next((small_dataset / "music").glob("*.wav"))
+    first = gdance.cached_music_features(wav, cache=tmp_path)
+    assert len(list((tmp_path / "features").glob("*.npz"))) == 1
+    monkeypatch.setattr(audio, "music_features", lambda *a, **k: pytest.fail("cache was not used"))
+    again = gdance.cached_music_features(wav, cache=tmp_path)
+    np.testing.assert_array_equal(first.features, again.features)
+    np.testing.assert_array_equal(first.beat_frames, again.beat_frames)
+
+
+def _copy(small_dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(small_dataset, root)
+    name = gdance.read_split(root, "train")[0]
+    return root, name
+
+
+def _rewrite(root, name, **changes):
+    path = root / "motions_smpl" / f"{name}.pkl"
+    with open(path, "rb") as fh:
+        data = pickle.load(fh)
+    data.update(changes)
+    for key in [k for k, v in changes.items() if v is None]:
+        data.pop(key)
+    with open(path, "wb") as fh:
+        pickle.dump(data, fh)
+    return data
+
+
+def test_69_column_poses_with_separate_orients(small_dataset, tmp_path):
+    root, name = _copy(small_dataset, tmp_path)
+    original = gdance.load_sequence(root, name)
+    poses = original.smpl_poses
+    _rewrite(root, name, smpl_poses=poses[..., 3:], smpl_orients=poses[..., :3])
+    again = gdance.load_sequence(root, name)
+    np.testing.assert_array_equal(again.smpl_poses, poses)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(smpl_poses=np.zeros((2, 10, 50))), "smpl_poses must be"),
+    (dict(root_trans=np.zeros((1, 3, 3))), "root_trans must be"),
+    (dict(root_trans=None), "missing root_trans"),
+])
+def test_broken_file_is_named(small_dataset, tmp_path, change, message):
+    root, name = _copy(small_dataset, tmp_path)
+    _rewrite(root, name, **change)
+    with pytest.raises(TroupeError, match=message) as info:
+        gdance.load_split(root, "train", progress=False)
+    assert name in str(info.value) and "\n" not in str(info.value)
+
+
+def test_nan_and_missing_music_and_skip_broken(small_dataset, tmp_path):
+    root, name = _copy(small_dataset, tmp_path)
+    data = _rewrite(root, name)
+    bad = data["smpl_poses"].copy()
+    bad[0, 5, 7] = np.nan
+    _rewrite(root, name, smpl_poses=bad)
+    with pytest.raises(TroupeError, match="NaN"):
+        gdance.load_split(root, "train", progress=False)
+    n_train = len(gdance.read_split(root, "train"))
+    kept = gdance.load_split(root, "train", skip_broken=True, progress=False)
+    assert len(kept) == n_train - 1
+    other = gdance.read_split(root, "test")[0]
+    (root / "music" / f"{other}.wav").unlink()
+    with pytest.raises(TroupeError, match="no music"):
+        gdance.load_split(root, "test", progress=False)
+
+
+def test_not_a_dataset(tmp_path):
+    with pytest.raises(TroupeError, match="AIOZ-GDance layout"):
+        gdance.load_split(tmp_path, "train", progress=False)
+
+
+def test_short_sequences_are_skipped(small_dataset):
+    assert len(gdance.load_split(small_dataset, "train", min_frames=200, progress=False)) >= 1
+    with pytest.raises(TroupeError, match="no usable"):
+        gdance.load_split(small_dataset, "train", min_frames=10_000, progress=False)
+
+
+def test_window_starts_cover_the_sequence():
+    cfg = WindowConfig(length=100, stride=40)
+    assert window_starts(99, cfg) == []
+    assert window_starts(100, cfg) == [0]
+    assert window_starts(250, cfg) == [0, 40, 80, 120, 150]
+
+
+def test_windows_pad_and_subsample_dancers(small_dataset):
+    seqs = gdance.load_split(small_dataset, "train", progress=False)
+    cfg = WindowConfig(length=120, max_dancers=3)
+    ds = GroupWindowDataset(seqs, cfg, seed=1)
+    layout = MotionLayout()
+    assert len(ds) == sum(len(window_starts(s.num_frames, cfg)) for s in seqs)
+    batch = collate([ds[i] for i in range(len(ds))])
+    b = len(ds)
+    assert batch["motion"].shape == (b, 3, 120, layout.dim)
+    assert batch["music"].shape == (b, 120, audio.FEATURE_DIM)
+    assert batch["mask"].shape == (b, 3) and batch["mask"].dtype == torch.bool
+    for i in range(b):
+        n = seqs[int(batch["group"][i])].num_dancers
+        assert int(batch["mask"][i].sum()) == min(n, 3)
+        assert torch.all(batch["motion"][i][~batch["mask"][i]] == 0)
+    # the packed window is the sequence's own motion
+    item = ds[0]
+    seq, start = seqs[int(item["group"])], int(item["start"])
+    who = ds.dancer_subset(0)
+    expected = layout.pack(torch.from_numpy(seq.smpl_poses[who, start:start + 120]),
+                           torch.from_numpy(seq.root_trans[who, start:start + 120]))
+    torch.testing.assert_close(item["motion"][: len(who)], expected)
+
+
+def test_dancer_subsets_are_deterministic_and_change_per_epoch(small_dataset):
+    seqs = gdance.load_split(small_dataset, "train", progress=False)
+    ds = GroupWindowDataset(seqs, WindowConfig(length=120, max_dancers=1), seed=0)
+    first = [tuple(ds.dancer_subset(i)) for i in range(len(ds))]
+    assert first == [tuple(ds.dancer_subset(i)) for i in range(len(ds))]
+    changed = False
+    for epoch in range(1, 6):
+        ds.set_epoch(epoch)
+        changed |= first != [tuple(ds.dancer_subset(i)) for i in range(len(ds))]
+    assert changed

@@ -1,0 +1,196 @@
+"""Tests for troupe.render: camera maths, the rendered mp4 (decoded back), errors."""
+
+from __future__ import annotations
+
+import subprocess
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+import soundfile as sf
+
+from troupe import render, skeleton
+from troupe.errors import TroupeError
+from troupe.render import Camera, draw_order, fit_camera, project_points, render_video
+
+W, H, T, FPS = 160, 96, 20, 30
+
+
+def group_motion(n: int = 3, frames: int = T) -> np.ndarray:
+    """(n, frames, 24, 3) metres: the rest pose standing on the floor at n spots, swaying."""
+    rest = skeleton.rest_joints().astype(np.float64)
+    rest[:, 1] += skeleton.REST_PELVIS_HEIGHT
+    sway = 0.3 * np.sin(np.linspace(0, np.pi, frames))  # (frames,)
+    spots = [np.array([1.2 * (i - (n - 1) / 2), 0.0, -0.8 * (i % 2)]) for i in range(n)]
+    return np.stack([rest[None] + spot + (sway[:, None, None] * [1.0, 0.0, 0.5]) for spot in spots])
+
+
+def write_tone(path, seconds: float) -> str:
+    sr = 16000
+    t = np.arange(int(sr * seconds)) / sr
+    sf.write(path, 0.3 * np.sin(2 * np.pi * 440 * t), sr)
+    return str(path)
+
+
+def decode(path) -> tuple[dict, list[np.ndarray]]:
+    """The mp4's meta and its frames as (H, W, 3) uint8 arrays."""
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    w, h = meta["size"]
+    return meta, [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
+
+
+def ffmpeg_info(path) -> str:
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)]
+    return subprocess.run(cmd, capture_output=True, text=True).stderr
+
+
+def container_seconds(info: str) -> float:
+    hms = info.split("Duration: ", 1)[1].split(",", 1)[0]
+    h, m, s = hms.split(":")
+    return 3600 * int(h) + 60 * int(m) + float(s)
+
+
+# ----------------------------------------------------------------------------- camera
+def test_project_points_pinhole():
+    rot = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # looking along -z, y up
+    cam = Camera(rot, np.array([0.0, 1.0, 5.0]), focal=100.0, center=(50.0, 40.0), size=(100, 80))
+    pts = np.array([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 2.0, 0.0], [1.0, 1.0, -5.0]])
+    np.testing.assert_allclose(project_points(pts, cam), [[50, 40], [70, 40], [50, 20], [60, 40]])
+    assert project_points(np.zeros((2, 3, 3)), cam).shape == (2, 3, 2)
+
+
+@pytest.mark.parametrize("camera", ["front", "top"])
+def test_fit_camera_frames_every_joint(camera):
+    joints = group_motion(5)
+    cam = fit_camera(joints, camera, 320, 180)
+    uv = project_points(joints, cam)
+    assert (cam.to_camera(joints)[..., 2] > 0).all()
+    assert (uv[..., 0] > 0).all() and (uv[..., 0] < 320).all()
+    assert (uv[..., 1] > 0).all() and (uv[..., 1] < 180).all()
+    # a head is above its feet in the image for the front camera; nearer rows lower in the top view
+    head, foot = uv[0, 0, skeleton.JOINT_INDEX["head"]], uv[0, 0, skeleton.JOINT_INDEX["l_foot"]]
+    if camera == "front":
+        assert head[1] < foot[1]
+    else:
+        front_row, back_row = uv[0, 0, 0], uv[1, 0, 0]  # dancer 1 stands 0.8 m further back (-z)
+        assert front_row[1] > back_row[1]
+
+
+def test_draw_order_is_far_to_near():
+    joints = group_motion(2)[:, 0]
+    joints[0, :, 2] += 3.0  # dancer 0 steps towards the front camera (+z)
+    cam = fit_camera(joints, "front")
+    assert draw_order(joints, cam).tolist() == [1, 0]
+
+
+def test_unknown_camera(tmp_path):
+    with pytest.raises(TroupeError, match="unknown camera"):
+        render_video(group_motion(), tmp_path / "x.mp4", camera="orbit", progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+# ----------------------------------------------------------------------------- video
+def test_render_with_music(tmp_path):
+    music = write_tone(tmp_path / "tone.wav", 1.0)  # longer than the 0.67 s video: cut
+    out = render_video(group_motion(), tmp_path / "dance.mp4", FPS, music, width=W, height=H,
+                       title="test", progress=True)
+    assert out == tmp_path / "dance.mp4" and out.is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dance.mp4", "tone.wav"]  # no temp left
+    meta, frames = decode(out)
+    assert meta["size"] == (W, H) and meta["fps"] == FPS
+    assert len(frames) == T
+    assert all(f.std() > 10 for f in frames)
+    saturated = frames[T // 2].max(-1).astype(int) - frames[T // 2].min(-1) > 80  # dancers, not floor/sky
+    assert saturated.mean() > 0.01
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.5
+    info = ffmpeg_info(out)
+    assert "Video: h264" in info and "Audio: aac" in info and "yuv420p" in info
+    assert container_seconds(info) == pytest.approx(T / FPS, abs=0.05)
+
+
+def test_short_music_keeps_every_frame_and_top_camera(tmp_path):
+    music = write_tone(tmp_path / "short.wav", 0.3)
+    out = render_video(group_motion(4), tmp_path / "top.mp4", 24, music, width=W, height=H,
+                       camera="top", progress=False)
+    meta, frames = decode(out)
+    assert len(frames) == T and meta["fps"] == 24
+    assert "Audio: aac" in ffmpeg_info(out)
+
+
+def test_silent_single_frame_single_dancer(tmp_path):
+    out = render_video(group_motion(1, 1), tmp_path / "one.mp4", width=W, height=H, progress=False)
+    meta, frames = decode(out)
+    assert len(frames) == 1 and frames[0].std() > 10
+    assert "Audio:" not in ffmpeg_info(out)
+
+
+def test_many_dancers_get_colours():
+    colors = render._dancer_colors(12)
+    assert colors.shape == (12, len(skeleton.BONES), 4)
+    assert not np.allclose(colors[0], colors[1]) and np.allclose(colors[0], colors[10])
+
+
+# ----------------------------------------------------------------------------- errors
+@pytest.mark.parametrize(
+    "joints",
+    [
+        np.full((2, 3, 24, 3), np.nan),
+        np.zeros((2, 3, 23, 3)),
+        np.zeros((3, 24, 3)),
+        np.zeros((0, 3, 24, 3)),
+        np.zeros((2, 0, 24, 3)),
+    ],
+    ids=["nan", "joints", "ndim", "no-dancers", "no-frames"],
+)
+def test_bad_joints(tmp_path, joints):
+    with pytest.raises(TroupeError, match="joints"):
+        render_video(joints, tmp_path / "bad.mp4", progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+def test_infinite_joint(tmp_path):
+    joints = group_motion()
+    joints[1, 5, 3, 0] = np.inf
+    with pytest.raises(TroupeError, match="NaN or infinite"):
+        render_video(joints, tmp_path / "bad.mp4", progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+def test_missing_and_unreadable_music(tmp_path):
+    with pytest.raises(TroupeError, match="not found"):
+        render_video(group_motion(), tmp_path / "a.mp4", music_path=tmp_path / "nope.wav", progress=False)
+    junk = tmp_path / "junk.wav"
+    junk.write_text("not audio")
+    with pytest.raises(TroupeError, match="no audio stream"):
+        render_video(group_motion(), tmp_path / "a.mp4", music_path=junk, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.wav"]
+
+
+@pytest.mark.parametrize("kwargs", [{"width": 161}, {"height": 8}, {"fps": 0}])
+def test_bad_size_or_fps(tmp_path, kwargs):
+    with pytest.raises(TroupeError):
+        render_video(group_motion(), tmp_path / "a.mp4", **{"width": W, "height": H, "progress": False, **kwargs})
+    assert not list(tmp_path.iterdir())
+
+
+def test_no_overwrite_keeps_old_file(tmp_path):
+    out = tmp_path / "old.mp4"
+    out.write_bytes(b"old")
+    with pytest.raises(TroupeError, match="exists"):
+        render_video(group_motion(), out, width=W, height=H, progress=False, overwrite=False)
+    assert out.read_bytes() == b"old"
+
+
+def test_ffmpeg_failure_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    def broken_writer(*args, **kwargs):
+        yield
+        raise OSError("[Errno 32] Broken pipe\n\nFFMPEG COMMAND:\nffmpeg ...")
+
+    monkeypatch.setattr(imageio_ffmpeg, "write_frames", broken_writer)
+    out = tmp_path / "old.mp4"
+    out.write_bytes(b"old")
+    with pytest.raises(TroupeError) as info:
+        render_video(group_motion(), out, width=W, height=H, progress=False)
+    assert "\n" not in str(info.value) and "Broken pipe" in str(info.value)
+    assert [p.name for p in tmp_path.iterdir()] == ["old.mp4"] and out.read_bytes() == b"old"
