@@ -8,6 +8,7 @@ do the same. Any other exception is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import sys
 from pathlib import Path
@@ -15,8 +16,12 @@ from pathlib import Path
 from troupe import __version__
 from troupe.errors import TroupeError
 
+#: Modules that add subcommands: each has ``register(subparsers)``.
+COMMAND_MODULES: tuple[str, ...] = ("troupe.data.commands",)
 
-def _positive_int(text: str) -> int:
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
     try:
         value = int(text)
     except ValueError:
@@ -26,7 +31,8 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _seconds(text: str) -> float:
+def seconds(text: str) -> float:
+    """argparse type: a finite positive number of seconds."""
     try:
         value = float(text)
     except ValueError:
@@ -34,16 +40,6 @@ def _seconds(text: str) -> float:
     if not value > 0 or value != value or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
     return value
-
-
-# ----------------------------------------------------------------------------- data synth
-def cmd_data_synth(args: argparse.Namespace) -> None:
-    from troupe.data.synthetic import SynthConfig, write_dataset
-
-    cfg = SynthConfig(groups=args.groups, seed=args.seed, duration_s=args.duration,
-                      min_dancers=args.min_dancers, max_dancers=args.max_dancers)
-    out = write_dataset(args.out, cfg, overwrite=args.overwrite, progress=not args.quiet)
-    print(f"wrote {cfg.groups} groups to {out}")
 
 
 # ----------------------------------------------------------------------------- render
@@ -97,18 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"troupe {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    data = sub.add_parser("data", help="make or inspect datasets")
-    data_sub = data.add_subparsers(dest="data_command", required=True, metavar="DATA_COMMAND")
-    synth = data_sub.add_parser("synth", help="write a synthetic group-dance dataset in the AIOZ-GDance layout")
-    synth.add_argument("--out", required=True, help="dataset folder to create")
-    synth.add_argument("--groups", type=_positive_int, default=100, help="number of groups (default 100)")
-    synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    synth.add_argument("--duration", type=_seconds, default=20.0, help="seconds per group (default 20)")
-    synth.add_argument("--min-dancers", type=_positive_int, default=2, help="fewest dancers per group (default 2)")
-    synth.add_argument("--max-dancers", type=_positive_int, default=8, help="most dancers per group (default 8)")
-    synth.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
-    synth.add_argument("--quiet", action="store_true", help="no progress bar")
-    synth.set_defaults(func=cmd_data_synth)
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).register(sub)
 
     render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
     render.add_argument("input", metavar="INPUT",
@@ -119,10 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--sequence", help="with a dataset folder: the sequence to render (default: first of --split)")
     render.add_argument("--split", default="test", choices=("train", "val", "test"),
                         help="with a dataset folder: the split whose first sequence is rendered (default test)")
-    render.add_argument("--duration", type=_seconds, help="render only the first SECONDS")
+    render.add_argument("--duration", type=seconds, help="render only the first SECONDS")
     render.add_argument("--camera", default="front", choices=("front", "top"), help="camera (default front)")
-    render.add_argument("--width", type=_positive_int, default=960, help="pixels (default 960)")
-    render.add_argument("--height", type=_positive_int, default=540, help="pixels (default 540)")
+    render.add_argument("--width", type=positive_int, default=960, help="pixels (default 960)")
+    render.add_argument("--height", type=positive_int, default=540, help="pixels (default 540)")
     render.add_argument("--overwrite", action="store_true", help="replace an existing video")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
     render.set_defaults(func=cmd_render)
