@@ -7,9 +7,10 @@ as real, while its beat grid and section energies are known exactly.
 A track is 4/4 at a fixed tempo, counted in sixteenth-note steps (16 a bar); its
 first downbeat is at t = 0. It is split into sections (intro / verse / chorus /
 break) of whole bars, the last one cut at the end of the track. A section's
-energy in [0, 1] scales every instrument's level and sets the density: below
-:data:`_KICK_E` no kick, below :data:`_FULL_E` no snare, bass or percussion, from
-:data:`_PEAK_E` up the hi-hats double and a crash opens the section.
+energy in [0, 1] scales every instrument's level (by 0.25 + 0.75 * energy) and sets
+the density: below 0.3 no kick, below 0.45 no snare, bass or percussion, from 0.75
+up the hi-hats double and a crash opens the section. Chords follow one of a few
+progressions in a random major key, one chord a bar.
 
 Every function is pure in (parameters, seed). Times are seconds; waves are mono
 float32 at ``sr`` Hz.
@@ -83,9 +84,9 @@ class _Voice:
 
 @dataclass(frozen=True)
 class _Kit:
-    """Drum one-shots. ``kick`` = (start Hz, end Hz, sweep s, decay s); ``snare_tone`` Hz
-    (0: a clap, noise only) with noise in ``snare_band`` Hz; decays in seconds (the open
-    hat rings 5x the closed one); ``perc`` partial frequencies in Hz (a wood block, conga...)."""
+    """Drum one-shots. ``kick`` = (start Hz, end Hz (retuned to the key), sweep s, decay s);
+    ``snare_tone`` Hz (0: a clap, noise only) with noise in ``snare_band`` Hz; decays in
+    seconds (the open hat rings 5x the closed one); ``perc`` partials in Hz (a wood block...)."""
 
     kick: tuple[float, float, float, float]
     snare_tone: float
@@ -200,28 +201,30 @@ class Track:
 
 def _hits(pattern: str, marks: str) -> np.ndarray:
     """(16,) velocities of the steps of ``pattern`` whose character is in ``marks``."""
-    return np.array([(1.0 if c.isupper() else 0.7) if c in marks else 0.0 for c in pattern.ljust(_STEPS, ".")])
+    return np.array([(c in marks) * (1.0 if c.isupper() else 0.7) for c in pattern.ljust(_STEPS, ".")])
 
 
 def _noise_shot(rng: np.random.Generator, sr: int, length_s: float, band: tuple[float, float],
                 decay_s: float) -> np.ndarray:
     """Band-passed white noise (Hz band) under an exponential decay; (round(length_s * sr),)."""
     n = round(length_s * sr)
-    nyq = sr / 2
-    sos = signal.butter(2, (min(band[0], 0.8 * nyq), min(band[1], 0.95 * nyq)), "bandpass", fs=sr, output="sos")
+    sos = signal.butter(2, (min(band[0], 0.4 * sr), min(band[1], 0.475 * sr)), "bandpass", fs=sr, output="sos")
     return signal.sosfilt(sos, rng.standard_normal(n)) * np.exp(-np.arange(n) / (sr * decay_s))
 
 
-def _drum_shots(kit: _Kit, rng: np.random.Generator, sr: int) -> dict[str, np.ndarray]:
-    """One-shot sounds (peak ~1) keyed like ``_LEVEL``'s drum entries."""
+def _drum_shots(kit: _Kit, tonic: int, rng: np.random.Generator, sr: int) -> dict[str, np.ndarray]:
+    """One-shot sounds (peak 1) keyed like ``_LEVEL``'s drum entries; the kick's tail is
+    tuned to the nearest note of pitch class ``tonic``, as producers tune 808s to the key."""
     t = np.arange(round(0.6 * sr)) / sr
     f0, f1, sweep, decay = kit.kick
+    near = round(69 + 12 * math.log2(f1 / 440))
+    f1 = float(_midi_hz(near + (tonic - near + 6) % 12 - 6))
     freq = f1 + (f0 - f1) * np.exp(-t / sweep)
     kick = np.sin(2 * np.pi * np.cumsum(freq) / sr) * np.exp(-t / decay)
     kick += 0.6 * rng.standard_normal(t.size) * np.exp(-t / 0.004)
     ts = t[: round(0.4 * sr)]
     snare = _noise_shot(rng, sr, 0.4, kit.snare_band, kit.snare_decay)
-    snare = snare / np.abs(snare).max() + (kit.snare_tone > 0) * np.sin(2 * np.pi * kit.snare_tone * ts) * np.exp(-ts / 0.05)
+    snare = snare / np.abs(snare).max() + np.sin(2 * np.pi * kit.snare_tone * ts) * np.exp(-ts / 0.05)
     shots = {
         "kick": kick,
         "snare": snare,
@@ -231,7 +234,7 @@ def _drum_shots(kit: _Kit, rng: np.random.Generator, sr: int) -> dict[str, np.nd
     }
     if kit.perc:
         tp = t[: round(0.2 * sr)]
-        shots["perc"] = np.sin(2 * np.pi * np.multiply.outer(tp, kit.perc)).sum(1) * np.exp(-tp / kit.perc_decay)
+        shots["perc"] = np.sin(2 * np.pi * np.outer(tp, kit.perc)).sum(1) * np.exp(-tp / kit.perc_decay)
     return {k: v / np.abs(v).max() for k, v in shots.items()}
 
 
@@ -302,7 +305,8 @@ def _gaps(pattern_on: np.ndarray) -> np.ndarray:
     return nxt[np.searchsorted(nxt, np.arange(_STEPS), side="right")] - np.arange(_STEPS)
 
 
-def _plan_sections(n_bars: int, bar_s: float, duration_s: float, rng: np.random.Generator) -> tuple[Section, ...]:
+def _plan_sections(n_bars: int, bar_s: float, duration_s: float,
+                   rng: np.random.Generator) -> tuple[Section, ...]:
     """Sections of whole bars covering ``n_bars`` bars, the last cut at ``duration_s``."""
     sections, bar, i = [], 0, 0
     while bar < n_bars:
@@ -310,7 +314,7 @@ def _plan_sections(n_bars: int, bar_s: float, duration_s: float, rng: np.random.
         length = int(rng.choice(lengths))
         energy = round(float(rng.uniform(lo, hi)), 3)
         end = min(bar + length, n_bars)
-        sections.append(Section(bar * bar_s, min(end * bar_s, duration_s), name, energy))
+        sections.append(Section(bar * bar_s, duration_s if end == n_bars else end * bar_s, name, energy))
         bar, i = end, i + 1
     return tuple(sections)
 
@@ -328,9 +332,10 @@ def synthesize(style: str, duration_s: float, seed: int, tempo_bpm: float | None
     n = round(duration_s * sr) if sr > 0 else 0
     if not (duration_s > 0 and n > 0):
         raise ValueError(f"duration_s and sr must give at least one sample, got {duration_s} s at {sr} Hz")
+    duration_s = n / sr  # the wave's exact length
     spec = _STYLES[style]
     rng = np.random.default_rng(seed)
-    drawn_tempo = float(rng.uniform(*spec.tempo))
+    drawn_tempo = float(rng.uniform(*spec.tempo))  # drawn always, so later draws ignore tempo_bpm
     tempo = drawn_tempo if tempo_bpm is None else float(tempo_bpm)
     if not 30 <= tempo <= 300:
         raise ValueError(f"tempo_bpm must be in [30, 300], got {tempo}")
@@ -349,12 +354,12 @@ def synthesize(style: str, duration_s: float, seed: int, tempo_bpm: float | None
     starts = np.array([s.start_s for s in sections])
     section = np.searchsorted(starts, bar * bar_s + 1e-9, side="right") - 1
     energy = np.array([s.energy for s in sections])[section]
-    level = 0.4 + 0.6 * energy
+    level = 0.25 + 0.75 * energy  # instrument gain
     root = key + chords[bar % len(chords), 0]
     third = chords[bar % len(chords), 1]
 
     # drums, humanised by a few ms of timing and ~8 % velocity jitter
-    shots = _drum_shots(spec.kit, rng, sr)
+    shots = _drum_shots(spec.kit, key, rng, sr)
     hat_on = _hits(spec.hat, "xXoO") > 0
     vel = {
         "kick": _hits(spec.kick, "xX")[pos] * (energy >= _KICK_E),
@@ -378,8 +383,8 @@ def synthesize(style: str, duration_s: float, seed: int, tempo_bpm: float | None
     offset = np.array([{"r": 0, "f": 7, "o": 12}.get(c, 0) for c in spec.bass.ljust(_STEPS, ".")])[pos]
     bv = spec.bass_voice
     bass_hz = _midi_hz(_in_octave(root, bv.low_midi) + offset)[None, play]
-    mix += _LEVEL["bass"] * _render_voice(bv, grid[play], bass_hz, (bv.gate * step_s * _gaps(bass_on))[pos][play],
-                                          level[play], n, sr)
+    bass_dur = (bv.gate * step_s * _gaps(bass_on))[pos]
+    mix += _LEVEL["bass"] * _render_voice(bv, grid[play], bass_hz, bass_dur[play], level[play], n, sr)
     chord_on = np.array([c in "xX" for c in spec.chord.ljust(_STEPS, ".")])
     cv = spec.chord_voice
     if spec.power:
@@ -388,8 +393,8 @@ def synthesize(style: str, duration_s: float, seed: int, tempo_bpm: float | None
         intervals = np.stack((np.zeros_like(third), third, np.full_like(third, 7)))
         notes = np.sort(_in_octave(root + intervals, cv.low_midi), axis=0)
     on = chord_on[pos]
-    mix += _LEVEL["chord"] * _render_voice(cv, grid[on], _midi_hz(notes[:, on]),
-                                           (cv.gate * step_s * _gaps(chord_on))[pos][on], level[on], n, sr)
+    chord_dur = (cv.gate * step_s * _gaps(chord_on))[pos]
+    mix += _LEVEL["chord"] * _render_voice(cv, grid[on], _midi_hz(notes[:, on]), chord_dur[on], level[on], n, sr)
 
     wave = (mix * (_PEAK / max(np.abs(mix).max(), 1e-12))).astype(np.float32)
     return Track(
