@@ -11,13 +11,13 @@ import argparse
 import importlib
 import logging
 import sys
-from pathlib import Path
 
 from troupe import __version__
 from troupe.errors import TroupeError
 
 #: Modules that add subcommands: each has ``register(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("troupe.data.commands",)
+COMMAND_MODULES: tuple[str, ...] = ("troupe.data.commands", "troupe.train_commands", "troupe.evaluate",
+                                     "troupe.output_commands")
 
 
 def positive_int(text: str) -> int:
@@ -42,51 +42,6 @@ def seconds(text: str) -> float:
     return value
 
 
-# ----------------------------------------------------------------------------- render
-def _motion_to_render(path: Path, sequence: str | None, split: str):
-    """Resolve what ``troupe render`` was given -> (joints (n, t, 24, 3), fps, default music path)."""
-    from troupe import skeleton
-    from troupe.choreography import Choreography
-    from troupe.data import gdance
-
-    if path.is_dir():
-        name = sequence or gdance.read_split(path, split)[0]
-        poses, trans, meta = gdance.read_motion(path / "motions_smpl" / f"{name}.pkl")
-        return skeleton.smpl_to_joints(poses, trans), int(meta.get("fps", 30)), gdance.find_music(path, name)
-    if sequence:
-        raise TroupeError("--sequence applies only when rendering a dataset folder")
-    if path.suffix == ".pkl":
-        poses, trans, meta = gdance.read_motion(path)
-        try:
-            music = gdance.find_music(path.parent.parent, path.stem)
-        except TroupeError:
-            music = None
-        return skeleton.smpl_to_joints(poses, trans), int(meta.get("fps", 30)), music
-    chor = Choreography.load(path)
-    music = None
-    if chor.meta.get("music"):
-        candidate = Path(chor.meta["music"])
-        music = candidate if candidate.is_file() else None
-    return chor.joints, chor.fps, music
-
-
-def cmd_render(args: argparse.Namespace) -> None:
-    from troupe.render import render_video
-
-    path = Path(args.input)
-    if not path.exists():
-        raise TroupeError(f"{path} not found")
-    joints, fps, music = _motion_to_render(path, args.sequence, args.split)
-    if args.music:
-        music = Path(args.music)
-    if args.duration:
-        joints = joints[:, : max(1, int(round(args.duration * fps)))]
-    out = render_video(joints, args.out, fps=fps, music_path=str(music) if music and not args.no_music else None,
-                       camera=args.camera, width=args.width, height=args.height, progress=not args.quiet,
-                       overwrite=args.overwrite)
-    print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / fps:.1f} s)")
-
-
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="troupe", description="Music to 3D group dance for any number of dancers.")
@@ -96,22 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         importlib.import_module(module).register(sub)
 
-    render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
-    render.add_argument("input", metavar="INPUT",
-                        help="a choreography .npz, an AIOZ-GDance motion .pkl, or a dataset folder")
-    render.add_argument("--out", required=True, help="video file to write (.mp4)")
-    render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
-    render.add_argument("--no-music", action="store_true", help="write a silent video")
-    render.add_argument("--sequence", help="with a dataset folder: the sequence to render (default: first of --split)")
-    render.add_argument("--split", default="test", choices=("train", "val", "test"),
-                        help="with a dataset folder: the split whose first sequence is rendered (default test)")
-    render.add_argument("--duration", type=seconds, help="render only the first SECONDS")
-    render.add_argument("--camera", default="front", choices=("front", "top"), help="camera (default front)")
-    render.add_argument("--width", type=positive_int, default=960, help="pixels (default 960)")
-    render.add_argument("--height", type=positive_int, default=540, help="pixels (default 540)")
-    render.add_argument("--overwrite", action="store_true", help="replace an existing video")
-    render.add_argument("--quiet", action="store_true", help="no progress bar")
-    render.set_defaults(func=cmd_render)
     return parser
 
 

@@ -1,0 +1,158 @@
+"""Typed, nested configuration: one dataclass tree drives the model, losses, data and training.
+
+Presets are named values of :class:`TrainConfig`. A config is saved as plain data in
+every checkpoint and rebuilt from it on load; an unknown key is an error, so a
+checkpoint can never silently build another architecture.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from troupe.errors import TroupeError
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """PDVAE sizes. Paper: 5 blocks, width 512, 8 heads, feed-forward 512, dropout 0.1, 256 phase channels,
+    conv kernel 31 (padding 15, a one-second receptive field at 30 fps), Siren MLP (512, 256).
+
+    ``window`` is the frame count the phase layer's per-channel projection is built for:
+    the model encodes and decodes windows of exactly this length (longer music is
+    generated as overlapping windows).
+    """
+
+    width: int = 512
+    blocks: int = 5
+    heads: int = 8
+    ff: int = 512
+    dropout: float = 0.1
+    phase_channels: int = 256
+    conv_kernel: int = 31
+    siren_hidden: tuple[int, ...] = (512, 256)
+    siren_omega: float = 30.0
+    window: int = 240
+    motion_dim: int = 295
+    music_dim: int = 35
+    fps: int = 30
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Weights of the named loss terms (paper: lambda_KL 5e-4, lambda_csc 1e-4).
+
+    Not stated by the paper, chosen here: the split of the reconstruction into
+    rotation / root / position / velocity / contact terms and FK joint terms (all
+    smooth-L1, as the paper's L_rec), ``prior_fb`` (the prior must also predict the
+    deterministic frequency and offset; the posterior's are its detached target),
+    ``kl_warmup_steps`` (linear KL annealing) and ``free_bits`` (nats per channel
+    below which the KL is not pushed down), both against posterior collapse.
+    """
+
+    rot: float = 1.0
+    root: float = 1.0
+    positions: float = 1.0
+    velocities: float = 1.0
+    contacts: float = 0.5
+    fk_joints: float = 1.0
+    fk_velocity: float = 1.0
+    kl: float = 5e-4
+    csc: float = 1e-4
+    prior_fb: float = 0.1
+    kl_warmup_steps: int = 1000
+    free_bits: float = 0.0
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Training windows: ``max_dancers`` per group window (GCD used up to 5), stride defaults to half a window."""
+
+    max_dancers: int = 5
+    stride: int | None = None
+    val_split: str = "val"
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Adam with a fixed learning rate (paper: 1e-4, batch 32 per GPU)."""
+
+    lr: float = 1e-4
+    batch_size: int = 32
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    max_steps: int = 100_000
+    val_every: int = 500
+    num_workers: int = 0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a run needs besides the data path."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    seed: int = 0
+    preset: str = "paper"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (lists instead of tuples), safe for ``torch.load(weights_only=True)``."""
+        return _plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        """Rebuild from :meth:`to_dict` output; unknown keys raise TroupeError."""
+        return _build(cls, data, "config")
+
+    def replace(self, **sections: Any) -> "TrainConfig":
+        """A copy with whole sections or fields replaced, e.g. ``cfg.replace(seed=3)``."""
+        return dataclasses.replace(self, **sections)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _build(cls: type, data: dict[str, Any], where: str):
+    if not isinstance(data, dict):
+        raise TroupeError(f"{where} must be a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise TroupeError(f"unknown {where} key(s): {', '.join(unknown)}")
+    kwargs = {}
+    for name, value in data.items():
+        default = getattr(cls(), name)
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _build(type(default), value, f"{where}.{name}")
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def preset(name: str) -> TrainConfig:
+    """A named configuration: ``paper`` (the paper's sizes) or ``tiny`` (trains in minutes on 2 CPU cores)."""
+    if name == "paper":
+        return TrainConfig(preset="paper")
+    if name == "tiny":
+        return TrainConfig(
+            model=ModelConfig(width=64, blocks=2, heads=4, ff=128, dropout=0.1, phase_channels=32,
+                              siren_hidden=(64, 64), window=120),
+            loss=LossConfig(kl_warmup_steps=300),
+            data=DataConfig(max_dancers=3),
+            optim=OptimConfig(lr=1e-3, batch_size=16, max_steps=2000, val_every=200),
+            preset="tiny",
+        )
+    raise TroupeError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+
+
+PRESETS: tuple[str, ...] = ("tiny", "paper")

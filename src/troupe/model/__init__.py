@@ -1,0 +1,1 @@
+"""PDVAE: the phase-conditioned dance VAE (encoder, conditional prior, decoder, losses)."""

@@ -1,0 +1,162 @@
+"""Transformer building blocks with shareable music keys/values.
+
+Cross-attention splits into :meth:`CrossAttention.project_kv` (run once per track)
+and the attention itself, so every dancer of a group reuses the same music keys and
+values by broadcasting instead of copying them.
+
+Dropout is applied to every block's residual branches, not to the attention weights:
+attention-weight dropout forces PyTorch's slow "math" attention path and drew a
+(b, m, h, t, s) random mask per layer, a third of a CPU training step.
+
+Legend: ``b`` batch (tracks), ``m`` dancers, ``t`` motion frames, ``s`` music frames,
+``c`` width, ``h`` heads, ``e`` head size. Queries may carry extra leading dims
+(``b, m``); keys/values are (b, h, s, e), one set per track.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def sinusoidal_positions(length: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
+    """Fixed sinusoidal position codes (t, c) (Vaswani et al.), defined for any length."""
+    pos = torch.arange(length, device=device, dtype=torch.float32)[:, None]
+    div = torch.exp(torch.arange(0, width, 2, device=device, dtype=torch.float32) * (-math.log(10000.0) / width))
+    out = torch.zeros(length, width, device=device)
+    out[:, 0::2] = torch.sin(pos * div)
+    out[:, 1::2] = torch.cos(pos * div[: width // 2])
+    return out.to(dtype)
+
+
+def _split_heads(x: torch.Tensor, heads: int) -> torch.Tensor:
+    """(..., t, c) -> (..., h, t, e)."""
+    *lead, t, c = x.shape
+    return x.reshape(*lead, t, heads, c // heads).transpose(-3, -2)
+
+
+def _merge_heads(x: torch.Tensor) -> torch.Tensor:
+    """(..., h, t, e) -> (..., t, c)."""
+    *lead, h, t, e = x.shape
+    return x.transpose(-3, -2).reshape(*lead, t, h * e)
+
+
+class SelfAttention(nn.Module):
+    """Multi-head self-attention over the frame axis of (..., t, c)."""
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        if width % heads:
+            raise ValueError(f"width {width} is not divisible by {heads} heads")
+        self.heads = heads
+        self.qkv = nn.Linear(width, 3 * width)
+        self.out = nn.Linear(width, width)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead, (t, c) = x.shape[:-2], x.shape[-2:]
+        flat = x.reshape(-1, t, c)  # (B, t, c): 4D attention inputs keep the fused kernel
+        q, k, v = (_split_heads(p, self.heads) for p in self.qkv(flat).chunk(3, dim=-1))
+        y = F.scaled_dot_product_attention(q, k, v)
+        return self.out(_merge_heads(y)).reshape(*lead, t, c)
+
+
+class CrossAttention(nn.Module):
+    """Multi-head attention from queries (..., t, c) to precomputed keys/values."""
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.q = nn.Linear(width, width)
+        self.kv = nn.Linear(width, 2 * width)
+        self.out = nn.Linear(width, width)
+
+    def project_kv(self, memory: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Memory (..., s, c) -> keys and values (..., h, s, e); compute once, reuse for all queries."""
+        k, v = self.kv(memory).chunk(2, dim=-1)
+        return _split_heads(k, self.heads), _split_heads(v, self.heads)
+
+    def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        """Queries (b, t, c) or (b, m, t, c) attend to keys/values (b, h, s, e) of their track.
+
+        With dancers, their frames are folded into one query sequence of m * t rows: each
+        row attends independently, so this equals per-dancer attention, while sharing
+        the track's keys/values without copies and keeping the fast fused kernel.
+        """
+        if x.dim() == 4:
+            b, m, t, c = x.shape
+            return self.forward(x.reshape(b, m * t, c), kv).reshape(b, m, t, c)
+        q = _split_heads(self.q(x), self.heads)
+        return self.out(_merge_heads(F.scaled_dot_product_attention(q, kv[0], kv[1])))
+
+
+class FeedForward(nn.Sequential):
+    """Position-wise MLP c -> ff -> c with GELU."""
+
+    def __init__(self, width: int, ff: int, dropout: float):
+        super().__init__(nn.Linear(width, ff), nn.GELU(), nn.Dropout(dropout), nn.Linear(ff, width))
+
+
+class EncoderBlock(nn.Module):
+    """Pre-norm Transformer encoder block: self-attention, feed-forward."""
+
+    def __init__(self, width: int, heads: int, ff: int, dropout: float):
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(width), nn.LayerNorm(width)
+        self.attn = SelfAttention(width, heads)
+        self.ff = FeedForward(width, ff, dropout)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x + self.drop(self.attn(self.norm1(x)))
+        return x + self.drop(self.ff(self.norm2(x)))
+
+
+class DecoderBlock(nn.Module):
+    """Pre-norm Transformer decoder block: self-attention, cross-attention to memory, feed-forward.
+
+    Non-causal: the whole window is produced in one pass.
+    """
+
+    def __init__(self, width: int, heads: int, ff: int, dropout: float):
+        super().__init__()
+        self.norm1, self.norm2, self.norm3 = nn.LayerNorm(width), nn.LayerNorm(width), nn.LayerNorm(width)
+        self.self_attn = SelfAttention(width, heads)
+        self.cross_attn = CrossAttention(width, heads)
+        self.ff = FeedForward(width, ff, dropout)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        x = x + self.drop(self.self_attn(self.norm1(x)))
+        x = x + self.drop(self.cross_attn(self.norm2(x), kv))
+        return x + self.drop(self.ff(self.norm3(x)))
+
+
+class MusicEmbedding(nn.Module):
+    """Normalised music features (b, s, f) -> embeddings (b, s, c) with position codes."""
+
+    def __init__(self, music_dim: int, width: int, dropout: float):
+        super().__init__()
+        self.proj = nn.Linear(music_dim, width)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, music: torch.Tensor) -> torch.Tensor:
+        h = self.proj(music)
+        return self.drop(h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype))
+
+
+class TemporalConv(nn.Module):
+    """Two 1D convolutions over time (kernel 31, padding 15 in the paper): (..., t, c_in) -> (..., c_out, t)."""
+
+    def __init__(self, width: int, out_channels: int, kernel: int):
+        super().__init__()
+        self.conv1 = nn.Conv1d(width, width, kernel, padding=kernel // 2)
+        self.conv2 = nn.Conv1d(width, out_channels, kernel, padding=kernel // 2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead, (t, c) = x.shape[:-2], x.shape[-2:]
+        h = x.reshape(-1, t, c).transpose(1, 2)  # (B, c, t)
+        h = self.conv2(F.elu(self.conv1(h)))
+        return h.reshape(*lead, h.shape[-2], t)

@@ -1,0 +1,103 @@
+"""PDVAE training objective as named terms with weights from :class:`troupe.config.LossConfig`.
+
+    L = L_rec + lambda_KL * KL(q(z|x,a) || p(z|a)) + lambda_csc * L_csc (+ prior_fb)
+
+L_rec is smooth-L1 over the normalised frame blocks (rotations, root, positions,
+velocities, contacts) plus forward-kinematics joint positions and velocities in metres.
+L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
+P the 2D phase features. Padded dancer slots (mask False) never contribute.
+Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from troupe.config import LossConfig
+from troupe.model.pdvae import PDVAE, PDVAEOutput
+from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
+
+#: smooth-L1 transition (metres) for the FK joint terms; errors above 5 cm are penalised linearly.
+FK_BETA = 0.05
+
+
+@dataclass
+class LossResult:
+    """``total`` is what is optimised; ``terms`` are the unweighted named terms; ``kl_per_channel`` (d,)."""
+
+    total: torch.Tensor
+    terms: dict[str, torch.Tensor]
+    kl_per_channel: torch.Tensor
+
+
+def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean of x (b, m, ...) over real dancers (mask (b, m)) and all trailing dims."""
+    per = x.reshape(*x.shape[:2], -1).mean(-1)
+    w = mask.to(per.dtype)
+    return (per * w).sum() / w.sum().clamp_min(1.0)
+
+
+def _pair_terms(q: PhaseParams, mask: torch.Tensor) -> torch.Tensor:
+    """Group consistency over all ordered pairs of real dancers -> scalar (mean over pairs)."""
+    qm = q.index((slice(None), slice(None), None))  # (b, m, 1, d)
+    qn = q.index((slice(None), None, slice(None)))  # (b, 1, m, d)
+    kl = gaussian_kl(qm, qn).sum(-1)  # (b, m, m)
+    pm, pn = phase_features(qm), phase_features(qn)  # (b, m, 1, d, 2), (b, 1, m, d, 2)
+    dist = (pm - pn).square().sum((-1, -2))
+    m = mask.shape[1]
+    pair = mask[:, :, None] & mask[:, None, :] & ~torch.eye(m, dtype=torch.bool, device=mask.device)
+    w = pair.to(kl.dtype)
+    return ((kl + dist) * w).sum() / w.sum().clamp_min(1.0)
+
+
+def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConfig, step: int) -> LossResult:
+    """All terms for one batch. ``mask`` (b, m) marks real dancers; ``step`` drives KL annealing."""
+    layout = model.layout
+    err = F.smooth_l1_loss(out.recon, out.target, reduction="none")  # (b, m, t, D)
+    terms = {}
+    for name, key in (("rot", "rot6d"), ("root", "root_trans"), ("positions", "positions"),
+                      ("velocities", "velocities"), ("contacts", "contacts")):
+        terms[name] = _masked_mean(err[..., layout.slices[key]], mask)
+
+    recon_raw = model.motion_norm.denormalize(out.recon)
+    target_raw = model.motion_norm.denormalize(out.target)
+    joints = layout.to_joints(recon_raw)
+    joints_true = layout.to_joints(target_raw)  # (b, m, t, 24, 3)
+    terms["fk_joints"] = _masked_mean(F.smooth_l1_loss(joints, joints_true, reduction="none", beta=FK_BETA), mask)
+    vel, vel_true = layout.velocity(joints), layout.velocity(joints_true)
+    terms["fk_velocity"] = _masked_mean(
+        F.smooth_l1_loss(vel, vel_true, reduction="none", beta=FK_BETA * layout.fps), mask) / layout.fps
+
+    prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
+    kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
+    w = mask.to(kl_map.dtype)[..., None]
+    kl_per_channel = (kl_map * w).sum((0, 1)) / w.sum().clamp_min(1.0)
+    terms["kl"] = kl_per_channel.clamp_min(cfg.free_bits).sum() if cfg.free_bits > 0 else kl_per_channel.sum()
+    terms["csc"] = _pair_terms(out.posterior, mask)
+    t = model.cfg.window
+    # F in cycles per window so both parts are O(1); smooth-L1 keeps early gradients bounded
+    fb = (F.smooth_l1_loss(prior.freq.mul(t).expand_as(out.posterior.freq), out.posterior.freq.detach().mul(t),
+                           reduction="none")
+          + F.smooth_l1_loss(prior.offset.expand_as(out.posterior.offset), out.posterior.offset.detach(),
+                             reduction="none"))
+    terms["prior_fb"] = _masked_mean(fb, mask)
+
+    anneal = min(1.0, (step + 1) / cfg.kl_warmup_steps) if cfg.kl_warmup_steps > 0 else 1.0
+    weights = {"rot": cfg.rot, "root": cfg.root, "positions": cfg.positions, "velocities": cfg.velocities,
+               "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
+               "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb}
+    total = sum(weights[k] * v for k, v in terms.items())
+    terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
+                                                        "fk_joints", "fk_velocity"))
+    return LossResult(total=total, terms=terms, kl_per_channel=kl_per_channel.detach())
+
+
+def joint_error_m(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor) -> torch.Tensor:
+    """Mean per-joint position error (m) of the reconstruction, over real dancers."""
+    joints = model.layout.to_joints(model.motion_norm.denormalize(out.recon))
+    joints_true = model.layout.to_joints(model.motion_norm.denormalize(out.target))
+    return _masked_mean((joints - joints_true).norm(dim=-1), mask)
+

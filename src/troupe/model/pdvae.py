@@ -1,0 +1,112 @@
+"""PDVAE: the composition of music embedding, posterior, conditional prior and decoder.
+
+Training: motion and music -> q(z | x, a) and p(z | a) -> z ~ q -> periodic curve ->
+decoder -> reconstruction. Inference: p(z | a) once per track, then one sample of z
+per dancer, decoded in batches (see :meth:`PDVAE.sample`).
+
+The model works on *canonical* local motion: each dancer's root path starts at the
+floor origin (x = z = 0 at the window's first frame); placing dancers in the world
+is the global motion predictor's job. Normalisers for motion and music are buffers,
+so they travel in the state dict.
+Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from troupe.config import ModelConfig
+from troupe.model.decoder import Decoder
+from troupe.model.encoder import Encoder
+from troupe.model.layers import MusicEmbedding
+from troupe.model.phase import PhaseParams, periodic_curve
+from troupe.model.prior import Prior
+from troupe.motion import MotionLayout, Normalizer
+
+
+@dataclass
+class PDVAEOutput:
+    """``recon`` and ``target``: normalised canonical motion (b, m, t, motion_dim); phase params (b, m, d)
+    for ``posterior`` and ``z``, (b, d) for ``prior``."""
+
+    recon: torch.Tensor
+    target: torch.Tensor
+    posterior: PhaseParams
+    prior: PhaseParams
+    z: PhaseParams
+
+
+def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
+    """Raw frames (..., t, d) with each root path moved to start at x = z = 0. Returns a new tensor."""
+    root = layout.slices["root_trans"]
+    out = motion.clone()
+    start = motion[..., :1, root.start:root.stop].clone()
+    start[..., 1] = 0.0  # keep the height
+    out[..., root.start:root.stop] = motion[..., root.start:root.stop] - start
+    return out
+
+
+class PDVAE(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.layout = MotionLayout(fps=cfg.fps)
+        if self.layout.dim != cfg.motion_dim:
+            raise ValueError(f"config motion_dim {cfg.motion_dim} does not match the layout's {self.layout.dim}")
+        self.motion_norm = Normalizer(cfg.motion_dim)
+        self.music_norm = Normalizer(cfg.music_dim)
+        self.music = MusicEmbedding(cfg.music_dim, cfg.width, cfg.dropout)
+        self.encoder = Encoder(cfg)
+        self.prior = Prior(cfg)
+        self.decoder = Decoder(cfg)
+
+    def embed_music(self, music: torch.Tensor) -> torch.Tensor:
+        """Raw music features (b, t, f) -> embeddings (b, t, c)."""
+        return self.music(self.music_norm.normalize(music))
+
+    def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
+                ) -> PDVAEOutput:
+        """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
+
+        Padded dancer slots are processed like the others; losses mask them out.
+        """
+        t = motion.shape[-2]
+        if t != self.cfg.window or music.shape[-2] != t:
+            raise ValueError(f"expected windows of {self.cfg.window} frames, got motion {t} and music {music.shape[-2]}")
+        target = self.motion_norm.normalize(canonicalize(motion, self.layout))
+        emb = self.embed_music(music)
+        posterior = self.encoder(target, emb)
+        prior = self.prior(emb)
+        z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
+        recon = self.decoder(periodic_curve(z, t), self.decoder.music_kv(emb))
+        return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z)
+
+    @torch.no_grad()
+    def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
+        """The per-track work: p(z | music) (b, d) and the decoder's music keys/values. Raw music (b, t, f)."""
+        emb = self.embed_music(music)
+        return self.prior(emb), self.decoder.music_kv(emb)
+
+    @torch.no_grad()
+    def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
+        """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim)."""
+        curve = periodic_curve(z, self.cfg.window if frames is None else frames)
+        return self.motion_norm.denormalize(self.decoder(curve, music_kv))
+
+    @torch.no_grad()
+    def sample(self, music: torch.Tensor, num_dancers: int, generator: torch.Generator | None = None,
+               scale: float = 1.0, batch: int = 64) -> torch.Tensor:
+        """Sample ``num_dancers`` from the prior for raw music windows (b, t, f).
+
+        The prior and the music keys/values run once per window; dancers are decoded in
+        batches of at most ``batch`` so memory stays flat as the count grows.
+        Returns raw canonical motion (b, num_dancers, t, motion_dim).
+        """
+        prior, kv = self.prior_for(music)
+        z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
+        parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
+        return torch.cat(parts, dim=1)
+

@@ -1,0 +1,259 @@
+"""Training PDVAE with Lightning: the module, the data module, checkpoints and ``train()``.
+
+A run folder holds::
+
+    RUN_DIR/config.json             the full TrainConfig (plain data)
+    RUN_DIR/metrics.csv             training curves: step, epoch, train/*, val/* (kept across resumes)
+    RUN_DIR/checkpoints/last.ckpt   the latest state (every ``val_every`` steps and at the end)
+    RUN_DIR/checkpoints/best.ckpt   the lowest val/loss
+    RUN_DIR/summary.json            final validation figures and the KL per phase channel
+
+Every checkpoint carries the config, the normalisers (model buffers) and the troupe
+version, and loads with ``torch.load(weights_only=True)``: see :func:`load_checkpoint`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import lightning as L
+import torch
+from torch.utils.data import DataLoader
+
+from troupe import __version__
+from troupe.config import TrainConfig
+from troupe.csvlog import AppendingCSVLogger
+from troupe.data import gdance
+from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
+from troupe.errors import TroupeError
+from troupe.fileio import atomic_path
+from troupe.model.losses import joint_error_m, pdvae_loss
+from troupe.model.pdvae import PDVAE, canonicalize
+
+log = logging.getLogger(__name__)
+
+#: Windows sampled to fit the motion normaliser (more gives no visible change).
+NORMALIZER_WINDOWS = 2048
+
+
+class PDVAEModule(L.LightningModule):
+    """Lightning wrapper: the model knows nothing of files, logging or the command line."""
+
+    def __init__(self, config: dict):
+        super().__init__()
+        self.save_hyperparameters({"config": config})
+        self.cfg = TrainConfig.from_dict(config)
+        self.model = PDVAE(self.cfg.model)
+        self.skipped_steps = 0
+
+    def training_step(self, batch, batch_idx):
+        out = self.model(batch["motion"], batch["music"])
+        res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
+        if not torch.isfinite(res.total):
+            self.skipped_steps += 1
+            self.log("train/skipped_steps", float(self.skipped_steps))
+            if self.skipped_steps > 20:
+                raise TroupeError("training diverged: more than 20 steps had a non-finite loss; lower --lr")
+            return None
+        bs = batch["motion"].shape[0]
+        self.log("train/loss", res.total, prog_bar=True, batch_size=bs)
+        for name, value in res.terms.items():
+            self.log(f"train/{name}", value, batch_size=bs)
+        self.log("train/active_channels", (res.kl_per_channel > 0.01).float().sum(), batch_size=bs)
+        return res.total
+
+    def validation_step(self, batch, batch_idx):
+        out = self.model(batch["motion"], batch["music"])
+        res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
+        bs = batch["motion"].shape[0]
+        self.log("val/loss", res.total, prog_bar=True, batch_size=bs)
+        self.log("val/rec", res.terms["rec"], batch_size=bs)
+        self.log("val/kl", res.terms["kl"], batch_size=bs)
+        self.log("val/joint_error_m", joint_error_m(self.model, out, batch["mask"]), batch_size=bs)
+
+    def configure_optimizers(self):
+        o = self.cfg.optim
+        return torch.optim.Adam(self.model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["troupe"] = {"version": __version__, "config": self.cfg.to_dict()}
+
+
+class GroupDataModule(L.LightningDataModule):
+    """Train / validation windows of a dataset in the AIOZ-GDance layout."""
+
+    def __init__(self, root: str | Path, cfg: TrainConfig, progress: bool = True):
+        super().__init__()
+        self.root, self.cfg, self.progress = Path(root), cfg, progress
+        wcfg = WindowConfig(length=cfg.model.window, stride=cfg.data.stride, max_dancers=cfg.data.max_dancers)
+        train = gdance.load_split(self.root, "train", fps=cfg.model.fps, min_frames=wcfg.length, progress=progress)
+        val = gdance.load_split(self.root, cfg.data.val_split, fps=cfg.model.fps, min_frames=wcfg.length,
+                                progress=progress)
+        self.train_set = GroupWindowDataset(train, wcfg, seed=cfg.seed)
+        self.val_set = GroupWindowDataset(val, wcfg, seed=cfg.seed + 1)
+
+    def _loader(self, ds, shuffle: bool) -> DataLoader:
+        o = self.cfg.optim
+        return DataLoader(ds, batch_size=o.batch_size, shuffle=shuffle, collate_fn=collate,
+                          num_workers=o.num_workers, drop_last=shuffle and len(ds) >= o.batch_size,
+                          persistent_workers=o.num_workers > 0)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.train_set, shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader(self.val_set, shuffle=False)
+
+
+class _EpochSetter(L.Callback):
+    """Draw new dancer subsets from large groups every epoch."""
+
+    def on_train_epoch_start(self, trainer, pl_module):
+        trainer.datamodule.train_set.set_epoch(trainer.current_epoch)
+
+
+@torch.no_grad()
+def fit_normalizers(model: PDVAE, dataset: GroupWindowDataset, max_windows: int = NORMALIZER_WINDOWS,
+                    seed: int = 0) -> None:
+    """Fit the model's motion and music normalisers on (up to ``max_windows``) training windows."""
+    g = torch.Generator().manual_seed(seed)
+    pick = torch.randperm(len(dataset), generator=g)[:max_windows].tolist()
+    items = collate([dataset[i] for i in pick])
+    model.motion_norm.fit(canonicalize(items["motion"], model.layout), items["mask"][..., None].expand(
+        *items["mask"].shape, items["motion"].shape[2]))
+    model.music_norm.fit(items["music"])
+
+
+def _check_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
+    """Validate the run folder; return the checkpoint to resume from, if any."""
+    last = out / "checkpoints" / "last.ckpt"
+    if resume:
+        if not last.is_file():
+            raise TroupeError(f"nothing to resume: {last} does not exist")
+        return last
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise TroupeError(f"{out} already holds a run; pass --resume to continue it or --overwrite to start over")
+    return None
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    best_checkpoint: Path | None
+    last_checkpoint: Path
+    summary: dict
+
+
+def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool = False, overwrite: bool = False,
+          devices: str | int = "auto", num_nodes: int = 1, strategy: str = "auto", accelerator: str = "auto",
+          precision: str = "32-true", progress: bool = True) -> TrainResult:
+    """Train (or resume) a PDVAE run in folder ``out`` on the dataset at ``data``."""
+    out = Path(out)
+    ckpt_path = _check_run_dir(out, resume, overwrite)
+    if resume:
+        saved = json.loads((out / "config.json").read_text())
+        cfg = TrainConfig.from_dict(saved).replace(optim=cfg.optim)  # the architecture is the run's own
+    for name in ("lightning.pytorch", "lightning.fabric"):  # hardware banners and tips are noise here
+        logging.getLogger(name).setLevel(logging.WARNING)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    dm = GroupDataModule(data, cfg, progress=progress)
+    if len(dm.train_set) == 0:
+        raise TroupeError(f"no training windows of {cfg.model.window} frames in {data}")
+    module = PDVAEModule(cfg.to_dict())
+    if ckpt_path is None:
+        fit_normalizers(module.model, dm.train_set, seed=cfg.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "config.json") as tmp:
+        tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    o = cfg.optim
+    ckpt_dir = out / "checkpoints"
+    callbacks = [
+        L.pytorch.callbacks.ModelCheckpoint(dirpath=ckpt_dir, filename="last", every_n_train_steps=o.val_every,
+                                            save_top_k=1, enable_version_counter=False),
+        L.pytorch.callbacks.ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor="val/loss", mode="min",
+                                            save_top_k=1, auto_insert_metric_name=False,
+                                            enable_version_counter=False),
+        _EpochSetter(),
+    ]
+    resume_step = int(torch.load(ckpt_path, weights_only=True, mmap=True)["global_step"]) if ckpt_path else None
+    logger = AppendingCSVLogger(out, resume_step=resume_step)
+    trainer = L.Trainer(
+        max_steps=o.max_steps, accelerator=accelerator, devices=devices, num_nodes=num_nodes, strategy=strategy,
+        precision=precision, gradient_clip_val=o.grad_clip or None, logger=logger, callbacks=callbacks,
+        val_check_interval=o.val_every,
+        check_val_every_n_epoch=None, log_every_n_steps=min(10, o.val_every), enable_progress_bar=progress,
+        enable_model_summary=False, num_sanity_val_steps=0, default_root_dir=str(out),
+    )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+        warnings.filterwarnings("ignore", message=".*resuming from a checkpoint that ended before the epoch.*")
+        warnings.filterwarnings("ignore", message=".*LeafSpec.*")
+        warnings.filterwarnings("ignore", message=".*Checkpoint directory .* exists and is not empty.*")
+        trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None, weights_only=True)
+    last = ckpt_dir / "last.ckpt"
+    trainer.save_checkpoint(last, weights_only=False)
+    summary = _summarise(module, dm, trainer)
+    with atomic_path(out / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    best = ckpt_dir / "best.ckpt"
+    return TrainResult(out, best if best.is_file() else None, last, summary)
+
+
+@torch.no_grad()
+def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> dict:
+    """Validation figures of the final model, with the KL of each phase channel (posterior collapse check)."""
+    model = module.model.eval()
+    kl, rec, err, n = 0.0, 0.0, 0.0, 0
+    for batch in dm.val_dataloader():
+        out = model(batch["motion"], batch["music"])
+        res = pdvae_loss(model, out, batch["mask"], module.cfg.loss, trainer.global_step)
+        kl = kl + res.kl_per_channel
+        rec += float(res.terms["rec"])
+        err += float(joint_error_m(model, out, batch["mask"]))
+        n += 1
+    kl = kl / max(n, 1)
+    return {
+        "troupe_version": __version__,
+        "steps": int(trainer.global_step),
+        "val_rec": rec / max(n, 1),
+        "val_joint_error_m": err / max(n, 1),
+        "kl_per_channel": [round(float(v), 5) for v in kl],
+        "active_channels": int((kl > 0.01).sum()),
+        "phase_channels": int(kl.numel()),
+        "skipped_steps": module.skipped_steps,
+    }
+
+
+def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE, TrainConfig, dict]:
+    """Rebuild the exact model of a checkpoint -> (model in eval mode, its config, the raw checkpoint dict).
+
+    Loads with ``weights_only=True`` (no code from the file runs). Raises TroupeError for
+    files that are not troupe checkpoints or were written by an incompatible troupe.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TroupeError(f"checkpoint {path} not found")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # torch raises many types for foreign or corrupt files
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise TroupeError(f"{path} is not a readable troupe checkpoint ({first[:160]})") from None
+    if not isinstance(ckpt, dict) or "troupe" not in ckpt or "state_dict" not in ckpt:
+        raise TroupeError(f"{path} is not a troupe checkpoint (no troupe metadata)")
+    info = ckpt["troupe"]
+    major = str(info.get("version", "0")).split(".")[0]
+    if major != __version__.split(".")[0]:
+        raise TroupeError(f"{path} was written by troupe {info.get('version')}, which this troupe "
+                          f"{__version__} cannot read; use a matching troupe version")
+    cfg = TrainConfig.from_dict(info["config"])
+    model = PDVAE(cfg.model)
+    state = {k[len("model."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        raise TroupeError(f"{path}: weights do not match its own config ({str(exc).splitlines()[0]})") from None
+    return model.eval(), cfg, ckpt

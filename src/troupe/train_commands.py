@@ -1,0 +1,56 @@
+"""``troupe train``: train PDVAE on a dataset in the AIOZ-GDance layout."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from troupe.cli import positive_int
+
+
+def _devices(text: str) -> str | int:
+    return text if text == "auto" or "," in text else positive_int(text)
+
+
+def cmd_train(args: argparse.Namespace) -> None:
+    from troupe.config import preset
+    from troupe.train import train
+
+    cfg = preset(args.preset)
+    optim = {k: v for k, v in (("max_steps", args.max_steps), ("batch_size", args.batch_size), ("lr", args.lr),
+                                ("val_every", args.val_every), ("num_workers", args.workers)) if v is not None}
+    cfg = cfg.replace(optim=dataclasses.replace(cfg.optim, **optim), seed=args.seed)
+    result = train(args.data, args.out, cfg, resume=args.resume, overwrite=args.overwrite, devices=args.devices,
+                   num_nodes=args.num_nodes, strategy=args.strategy, accelerator=args.accelerator,
+                   precision=args.precision, progress=not args.quiet)
+    s = result.summary
+    print(f"trained {s['steps']} steps: val reconstruction {s['val_rec']:.4f}, joint error "
+          f"{100 * s['val_joint_error_m']:.1f} cm, {s['active_channels']}/{s['phase_channels']} active phase channels")
+    print(f"checkpoints in {result.run_dir / 'checkpoints'} (best.ckpt, last.ckpt); curves in "
+          f"{result.run_dir / 'metrics.csv'}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``troupe train``."""
+    from troupe.config import PRESETS
+
+    p = sub.add_parser("train", help="train PDVAE on a dataset (AIOZ-GDance layout)")
+    p.add_argument("--data", required=True, help="dataset folder (train and val splits are used)")
+    p.add_argument("--out", required=True, help="run folder for checkpoints, config and curves")
+    p.add_argument("--preset", default="tiny", choices=PRESETS, help="model size (default tiny; paper = the paper's)")
+    p.add_argument("--max-steps", type=positive_int, help="training steps (default: the preset's)")
+    p.add_argument("--batch-size", type=positive_int, help="windows per batch per device (default: the preset's)")
+    p.add_argument("--lr", type=float, help="Adam learning rate (default: the preset's)")
+    p.add_argument("--val-every", type=positive_int, help="validate and checkpoint every K steps")
+    p.add_argument("--workers", type=int, help="data-loading worker processes (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="start over in a run folder that holds a run")
+    p.add_argument("--precision", default="32-true",
+                   help="Lightning precision: 32-true (default), bf16-mixed, 16-mixed")
+    p.add_argument("--accelerator", default="auto", help="Lightning accelerator: auto, cpu, gpu (default auto)")
+    p.add_argument("--devices", type=_devices, default="auto", help="devices per node (default auto)")
+    p.add_argument("--num-nodes", type=positive_int, default=1, help="nodes for multi-node DDP (default 1)")
+    p.add_argument("--strategy", default="auto", help="Lightning strategy, e.g. ddp (default auto)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)

@@ -1,0 +1,145 @@
+import dataclasses
+
+import pytest
+import torch
+
+from troupe.config import ModelConfig, TrainConfig, preset
+from troupe.errors import TroupeError
+from troupe.model.layers import CrossAttention
+from troupe.model.losses import pdvae_loss
+from troupe.model.pdvae import PDVAE, canonicalize
+from troupe.motion import MotionLayout
+
+TINY = preset("tiny")
+SMALL = dataclasses.replace(TINY.model, window=32, conv_kernel=7)
+
+
+def _batch(cfg: ModelConfig, b=2, m=3, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    t = cfg.window
+    poses = torch.randn(b, m, t, 72, generator=g) * 0.2
+    trans = torch.randn(b, m, t, 3, generator=g) * 0.05 + torch.tensor([0.0, 0.95, 0.0])
+    motion = MotionLayout(fps=cfg.fps).pack(poses, trans)
+    music = torch.randn(b, t, cfg.music_dim, generator=g)
+    return motion, music
+
+
+def test_config_round_trip_and_unknown_keys():
+    for name in ("tiny", "paper"):
+        cfg = preset(name)
+        assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    bad = TINY.to_dict()
+    bad["model"]["wdith"] = 3
+    with pytest.raises(TroupeError, match="wdith"):
+        TrainConfig.from_dict(bad)
+    with pytest.raises(TroupeError):
+        preset("huge")
+
+
+def test_shapes_of_every_module_on_the_tiny_preset():
+    cfg = TINY.model
+    model = PDVAE(cfg)
+    motion, music = _batch(cfg)
+    out = model(motion, music)
+    d = cfg.phase_channels
+    assert out.recon.shape == out.target.shape == (2, 3, cfg.window, cfg.motion_dim)
+    assert out.posterior.amp.shape == out.z.shift.shape == (2, 3, d)
+    assert out.prior.freq.shape == (2, d)
+    emb = model.embed_music(music)
+    assert emb.shape == (2, cfg.window, cfg.width)
+    kv = model.decoder.music_kv(emb)
+    assert len(kv) == cfg.blocks and kv[0][0].shape == (2, cfg.heads, cfg.window, cfg.width // cfg.heads)
+    res = pdvae_loss(model, out, torch.ones(2, 3, dtype=torch.bool), TINY.loss, step=0)
+    assert set(res.terms) >= {"rot", "root", "positions", "velocities", "contacts", "fk_joints", "fk_velocity",
+                              "kl", "csc", "prior_fb", "rec"}
+    assert res.kl_per_channel.shape == (d,)
+    assert torch.isfinite(res.total)
+
+
+def test_shared_music_keys_equal_per_dancer_attention():
+    torch.manual_seed(0)
+    attn = CrossAttention(16, 4)
+    x = torch.randn(2, 3, 10, 16)
+    memory = torch.randn(2, 12, 16)
+    shared = attn(x, attn.project_kv(memory))
+    each = torch.stack([attn(x[:, i], attn.project_kv(memory)) for i in range(3)], dim=1)
+    torch.testing.assert_close(shared, each, atol=1e-6, rtol=1e-5)
+
+
+def test_sampling_from_the_prior_is_deterministic_for_a_seed():
+    model = PDVAE(SMALL).eval()
+    _, music = _batch(SMALL, b=1)
+    a = model.sample(music, 5, torch.Generator().manual_seed(3))
+    b = model.sample(music, 5, torch.Generator().manual_seed(3))
+    c = model.sample(music, 5, torch.Generator().manual_seed(4))
+    assert a.shape == (1, 5, SMALL.window, SMALL.motion_dim)
+    assert torch.equal(a, b) and not torch.allclose(a, c)
+    # decoding in small batches gives the same dancers as one big batch
+    d = model.sample(music, 5, torch.Generator().manual_seed(3), batch=2)
+    torch.testing.assert_close(a, d, atol=1e-5, rtol=1e-5)
+
+
+def test_losses_ignore_padding_and_dancer_order():
+    model = PDVAE(SMALL).eval()
+    motion, music = _batch(SMALL, m=3)
+    mask = torch.tensor([[True, True, False], [True, True, False]])
+    g = torch.Generator().manual_seed(0)
+    base = pdvae_loss(model, model(motion, music, g), mask, TINY.loss, 0).terms
+    junk = motion.clone()
+    junk[:, 2] = 1e3  # whatever sits in a padded slot must not matter
+    padded = pdvae_loss(model, model(junk, music, g), mask, TINY.loss, 0).terms
+    swapped = pdvae_loss(model, model(motion[:, [1, 0, 2]], music, g), mask, TINY.loss, 0).terms
+    for k in base:
+        torch.testing.assert_close(padded[k], base[k], atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(swapped[k], base[k], atol=1e-5, rtol=1e-4)
+
+
+def test_canonical_root_starts_at_the_floor_origin():
+    layout = MotionLayout()
+    motion, _ = _batch(SMALL)
+    canon = canonicalize(motion, layout)
+    root = canon[..., layout.slices["root_trans"]]
+    torch.testing.assert_close(root[..., 0, [0, 2]], torch.zeros(2, 3, 2))
+    torch.testing.assert_close(root[..., 1], motion[..., layout.slices["root_trans"]][..., 1])
+    assert not torch.equal(canon, motion)  # the input was not modified in place
+
+
+def test_paper_preset_forward_backward_on_a_small_batch():
+    cfg = preset("paper")
+    assert (cfg.model.width, cfg.model.blocks, cfg.model.heads, cfg.model.ff, cfg.model.phase_channels) == (
+        512, 5, 8, 512, 256)
+    model = PDVAE(cfg.model)
+    motion, music = _batch(cfg.model, b=1, m=2)
+    out = model(motion, music)
+    res = pdvae_loss(model, out, torch.ones(1, 2, dtype=torch.bool), cfg.loss, 0)
+    res.total.backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+
+
+def test_tiny_model_overfits_one_batch(small_dataset):
+    from troupe.data import gdance
+    from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
+
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(TINY.model, window=64, dropout=0.0)
+    seqs = gdance.load_split(small_dataset, "train", progress=False)[:2]
+    windows = GroupWindowDataset(seqs, WindowConfig(length=64, max_dancers=2))
+    batch = collate([windows[0], windows[len(windows) // 2]])
+    model = PDVAE(cfg)
+    model.motion_norm.fit(canonicalize(batch["motion"], model.layout))
+    model.music_norm.fit(batch["music"])
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    first = None
+    for step in range(OVERFIT_STEPS):
+        res = pdvae_loss(model, model(batch["motion"], batch["music"]), batch["mask"], TINY.loss, step)
+        opt.zero_grad()
+        res.total.backward()
+        opt.step()
+        first = float(res.terms["rec"]) if first is None else first
+    model.eval()
+    final = float(pdvae_loss(model, model(batch["motion"], batch["music"]), batch["mask"], TINY.loss, 0).terms["rec"])
+    assert final < first / 10, (first, final)
+
+
+OVERFIT_STEPS = 300

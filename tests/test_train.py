@@ -1,0 +1,123 @@
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from troupe import __version__
+from troupe.cli import main
+from troupe.config import preset
+from troupe.errors import TroupeError
+from troupe.train import load_checkpoint, train
+
+TINY = preset("tiny")
+FAST = TINY.replace(model=dataclasses.replace(TINY.model, window=64, width=32, ff=64, phase_channels=16),
+                    optim=dataclasses.replace(TINY.optim, batch_size=4, max_steps=6, val_every=3))
+
+
+@pytest.fixture(scope="module")
+def run(small_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "run"
+    return train(small_dataset, out, FAST, progress=False)
+
+
+def test_run_folder_contents(run):
+    out = run.run_dir
+    assert json.loads((out / "config.json").read_text()) == FAST.to_dict()
+    assert run.last_checkpoint.is_file() and run.best_checkpoint is not None
+    rows = (out / "metrics.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert "train/loss" in header and "val/loss" in header and "train/kl" in header and len(rows) >= 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 6
+    assert len(summary["kl_per_channel"]) == FAST.model.phase_channels
+    assert summary["val_rec"] > 0 and summary["troupe_version"] == __version__
+
+
+def test_checkpoint_rebuilds_the_exact_model(run, small_dataset):
+    model, cfg, ckpt = load_checkpoint(run.last_checkpoint)
+    assert cfg == FAST and ckpt["troupe"]["version"] == __version__
+    assert not model.training
+    # the normalisers travel with the checkpoint (fitted, not identity)
+    assert not torch.allclose(model.motion_norm.std, torch.ones_like(model.motion_norm.std))
+    again, _, _ = load_checkpoint(run.last_checkpoint)
+    music = torch.randn(1, cfg.model.window, cfg.model.music_dim)
+    a = model.sample(music, 2, torch.Generator().manual_seed(0))
+    b = again.sample(music, 2, torch.Generator().manual_seed(0))
+    assert torch.equal(a, b)
+
+
+def test_bad_checkpoints_are_refused(run, tmp_path):
+    junk = tmp_path / "junk.ckpt"
+    junk.write_bytes(os.urandom(256))
+    with pytest.raises(TroupeError, match="not a readable troupe checkpoint"):
+        load_checkpoint(junk)
+    with pytest.raises(TroupeError, match="not found"):
+        load_checkpoint(tmp_path / "missing.ckpt")
+    foreign = tmp_path / "foreign.ckpt"
+    torch.save({"state_dict": {}}, foreign)
+    with pytest.raises(TroupeError, match="not a troupe checkpoint"):
+        load_checkpoint(foreign)
+    old = torch.load(run.last_checkpoint, weights_only=True)
+    old["troupe"]["version"] = "99.0.0"
+    future = tmp_path / "future.ckpt"
+    torch.save(old, future)
+    with pytest.raises(TroupeError, match="99.0.0"):
+        load_checkpoint(future)
+
+
+class _Payload:
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.path}",))
+
+
+def test_checkpoint_with_code_does_not_run_it(tmp_path):
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil.ckpt"
+    torch.save({"troupe": _Payload(marker), "state_dict": {}}, evil)
+    with pytest.raises(TroupeError):
+        load_checkpoint(evil)
+    assert not marker.exists()
+
+
+def test_cli_refuses_to_reuse_a_run_folder(run, small_dataset, capsys):
+    code = main(["train", "--data", str(small_dataset), "--out", str(run.run_dir), "--quiet"])
+    assert code == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_resume_after_sigkill_continues_from_the_last_checkpoint(small_dataset, tmp_path):
+    out = tmp_path / "killed"
+    cfg = FAST.replace(optim=dataclasses.replace(FAST.optim, max_steps=10_000, val_every=2))
+    script = (
+        "import sys; from troupe.config import TrainConfig; from troupe.train import train;"
+        f"train({str(small_dataset)!r}, {str(out)!r}, TrainConfig.from_dict({cfg.to_dict()!r}), progress=False)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    last = out / "checkpoints" / "last.ckpt"
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            if last.is_file() and torch.load(last, weights_only=True)["global_step"] >= 4:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("no checkpoint was written in time")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    saved = torch.load(last, weights_only=True)["global_step"]
+    target = saved + 3
+    resumed = train(small_dataset, out, cfg.replace(optim=dataclasses.replace(cfg.optim, max_steps=target)),
+                    resume=True, progress=False)
+    assert resumed.summary["steps"] == target
+    steps = [int(r.split(",")[0]) for r in (out / "metrics.csv").read_text().splitlines()[1:] if r]
+    assert min(steps) < saved <= max(steps)  # curves from before the kill are kept
