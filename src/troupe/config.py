@@ -19,6 +19,9 @@ class ModelConfig:
     """PDVAE sizes. Paper: 5 blocks, width 512, 8 heads, feed-forward 512, dropout 0.1, 256 phase channels,
     conv kernel 31 (padding 15, a one-second receptive field at 30 fps), Siren MLP (512, 256).
 
+    The global motion predictor has 3 decoder blocks and reads ``neighbours`` (k, not stated
+    by the paper) neighbour trajectories through a 5-layer MLP to 512-d vectors.
+
     ``window`` is the frame count the phase layer's per-channel projection is built for:
     the model encodes and decodes windows of exactly this length (longer music is
     generated as overlapping windows).
@@ -34,6 +37,10 @@ class ModelConfig:
     siren_hidden: tuple[int, ...] = (512, 256)
     siren_omega: float = 30.0
     window: int = 240
+    global_blocks: int = 3
+    neighbours: int = 4
+    neighbour_hidden: int = 512
+    neighbour_dim: int = 512
     motion_dim: int = 295
     music_dim: int = 35
     fps: int = 30
@@ -61,6 +68,8 @@ class LossConfig:
     kl: float = 5e-4
     csc: float = 1e-4
     prior_fb: float = 0.1
+    global_trans: float = 1.0
+    global_vel: float = 1.0
     kl_warmup_steps: int = 1000
     free_bits: float = 0.0
 
@@ -146,7 +155,7 @@ def preset(name: str) -> TrainConfig:
     if name == "tiny":
         return TrainConfig(
             model=ModelConfig(width=64, blocks=2, heads=4, ff=128, dropout=0.1, phase_channels=32,
-                              siren_hidden=(64, 64), window=120),
+                              siren_hidden=(64, 64), window=120, neighbour_hidden=64, neighbour_dim=64),
             loss=LossConfig(kl_warmup_steps=300),
             data=DataConfig(max_dancers=3),
             optim=OptimConfig(lr=1e-3, batch_size=16, max_steps=2000, val_every=200),

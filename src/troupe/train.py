@@ -51,7 +51,7 @@ class PDVAEModule(L.LightningModule):
         self.skipped_steps = 0
 
     def training_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"])
+        out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
         res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
         if not torch.isfinite(res.total):
             self.skipped_steps += 1
@@ -67,9 +67,10 @@ class PDVAEModule(L.LightningModule):
         return res.total
 
     def validation_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"])
+        out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
         res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
         bs = batch["motion"].shape[0]
+        self.log("val/global_trans", res.terms["global_trans"], batch_size=bs)
         self.log("val/loss", res.total, prog_bar=True, batch_size=bs)
         self.log("val/rec", res.terms["rec"], batch_size=bs)
         self.log("val/kl", res.terms["kl"], batch_size=bs)
@@ -209,7 +210,7 @@ def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> 
     model = module.model.eval()
     kl, rec, err, n = 0.0, 0.0, 0.0, 0
     for batch in dm.val_dataloader():
-        out = model(batch["motion"], batch["music"])
+        out = model(batch["motion"], batch["music"], mask=batch["mask"])
         res = pdvae_loss(model, out, batch["mask"], module.cfg.loss, trainer.global_step)
         kl = kl + res.kl_per_channel
         rec += float(res.terms["rec"])

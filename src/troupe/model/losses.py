@@ -1,11 +1,12 @@
 """PDVAE training objective as named terms with weights from :class:`troupe.config.LossConfig`.
 
-    L = L_rec + lambda_KL * KL(q(z|x,a) || p(z|a)) + lambda_csc * L_csc (+ prior_fb)
+    L = L_rec + lambda_KL * KL(q(z|x,a) || p(z|a)) + lambda_csc * L_csc (+ prior_fb) + L_global
 
 L_rec is smooth-L1 over the normalised frame blocks (rotations, root, positions,
 velocities, contacts) plus forward-kinematics joint positions and velocities in metres.
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
-P the 2D phase features. Padded dancer slots (mask False) never contribute.
+P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor.
+Padded dancer slots (mask False) never contribute.
 Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
 """
 
@@ -17,6 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from troupe.config import LossConfig
+from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
 
@@ -85,10 +87,20 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                              reduction="none"))
     terms["prior_fb"] = _masked_mean(fb, mask)
 
+    # global motion predictor: L_trans (integrated path and height) + L_vel, L1 norms
+    fps = layout.fps
+    v_true = (out.root_path[..., 1:, :] - out.root_path[..., :-1, :]) * fps
+    v_true = torch.cat((v_true, v_true[..., -1:, :]), dim=-2)
+    terms["global_vel"] = _masked_mean((out.root_velocity - v_true).abs().sum(-1), mask)
+    path = integrate(torch.zeros_like(out.root_path[..., 0, :]), out.root_velocity, fps)
+    terms["global_trans"] = _masked_mean((path - out.root_path).abs().sum(-1)
+                                         + (out.root_height - out.root_y).abs(), mask)
+
     anneal = min(1.0, (step + 1) / cfg.kl_warmup_steps) if cfg.kl_warmup_steps > 0 else 1.0
     weights = {"rot": cfg.rot, "root": cfg.root, "positions": cfg.positions, "velocities": cfg.velocities,
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
-               "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb}
+               "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
+               "global_trans": cfg.global_trans, "global_vel": cfg.global_vel}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
                                                         "fk_joints", "fk_velocity"))

@@ -21,8 +21,9 @@ from torch import nn
 from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
+from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
 from troupe.model.layers import MusicEmbedding
-from troupe.model.phase import PhaseParams, periodic_curve
+from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
 
@@ -30,13 +31,19 @@ from troupe.motion import MotionLayout, Normalizer
 @dataclass
 class PDVAEOutput:
     """``recon`` and ``target``: normalised canonical motion (b, m, t, motion_dim); phase params (b, m, d)
-    for ``posterior`` and ``z``, (b, d) for ``prior``."""
+    for ``posterior`` and ``z``, (b, d) for ``prior``; the global predictor's ``root_velocity``
+    (b, m, t, 2) m/s and ``root_height`` (b, m, t) m, and the true ``root_path`` relative to each
+    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t)."""
 
     recon: torch.Tensor
     target: torch.Tensor
     posterior: PhaseParams
     prior: PhaseParams
     z: PhaseParams
+    root_velocity: torch.Tensor
+    root_height: torch.Tensor
+    root_path: torch.Tensor
+    root_y: torch.Tensor
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -62,16 +69,18 @@ class PDVAE(nn.Module):
         self.encoder = Encoder(cfg)
         self.prior = Prior(cfg)
         self.decoder = Decoder(cfg)
+        self.global_motion = GlobalMotionPredictor(cfg)
 
     def embed_music(self, music: torch.Tensor) -> torch.Tensor:
         """Raw music features (b, t, f) -> embeddings (b, t, c)."""
         return self.music(self.music_norm.normalize(music))
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
-                ) -> PDVAEOutput:
+                mask: torch.Tensor | None = None) -> PDVAEOutput:
         """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
 
-        Padded dancer slots are processed like the others; losses mask them out.
+        ``mask`` (b, m) marks real dancers (all by default); padded slots are processed like
+        the others (losses mask them out) but are never anyone's neighbour.
         """
         t = motion.shape[-2]
         if t != self.cfg.window or music.shape[-2] != t:
@@ -82,7 +91,17 @@ class PDVAE(nn.Module):
         prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
         recon = self.decoder(periodic_curve(z, t), self.decoder.music_kv(emb))
-        return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z)
+        # global motion from the true local motion (teacher forcing) and the true paths of the
+        # neighbours a dancer would see at generation time
+        root = motion[..., self.layout.slices["root_trans"]]
+        root_xz = root[..., [0, 2]]
+        mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
+        nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
+        phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
+        velocity, height = self.global_motion(target, phase, nb, nb_ok)
+        return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
+                           root_velocity=velocity, root_height=height,
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
 
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:

@@ -1,0 +1,122 @@
+"""Global motion predictor: where each dancer goes, given its local motion and its neighbours.
+
+Three Transformer decoder blocks; queries are the dancer's local motion (6D rotations,
+pelvis-relative joint positions and velocities), the cross-attention memory is its
+per-frame phase features plus one 512-d token per neighbour (each neighbour trajectory,
+relative to the dancer's own start, flattened through a 5-layer MLP). It predicts the
+horizontal root velocity (m/s, integrated from the start position:
+tau_{t+1} = tau_t + v_t dt) and the root height directly (m). Loss L_trans + L_vel
+(L1 norms, averaged over frames).
+Legend: ``b`` tracks, ``n`` dancers, ``t`` frames, ``k`` neighbours, ``c`` width, ``d`` phase channels.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from troupe.config import ModelConfig
+from troupe.model.layers import DecoderBlock, sinusoidal_positions
+from troupe.motion import MotionLayout
+
+
+def local_blocks(layout: MotionLayout) -> list[slice]:
+    """The frame-vector blocks the predictor reads: rotations, positions, velocities (not the root)."""
+    return [layout.slices[k] for k in ("rot6d", "positions", "velocities")]
+
+
+def integrate(start_xz: torch.Tensor, velocity_xz: torch.Tensor, fps: int) -> torch.Tensor:
+    """Floor positions (..., t, 2) from a start (..., 2) and velocities (..., t, 2) in m/s.
+
+    tau_0 = start, tau_{t+1} = tau_t + v_t / fps.
+    """
+    steps = torch.cumsum(velocity_xz[..., :-1, :] / fps, dim=-2)
+    return torch.cat((start_xz.unsqueeze(-2), start_xz.unsqueeze(-2) + steps), dim=-2)
+
+
+class NeighbourEncoder(nn.Sequential):
+    """Flattened neighbour trajectory (t * 2) -> a ``out`` vector: a 5-layer MLP (the paper's)."""
+
+    def __init__(self, frames: int, hidden: int, out: int, layers: int = 5):
+        sizes = [frames * 2] + [hidden] * (layers - 1) + [out]
+        mods: list[nn.Module] = []
+        for i, (a, b) in enumerate(zip(sizes, sizes[1:])):
+            mods.append(nn.Linear(a, b))
+            if i < layers - 1:
+                mods.append(nn.GELU())
+        super().__init__(*mods)
+
+
+class GlobalMotionPredictor(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.layout = MotionLayout(fps=cfg.fps)
+        in_dim = sum(s.stop - s.start for s in local_blocks(self.layout))
+        self.motion_in = nn.Linear(in_dim, cfg.width)
+        self.phase_in = nn.Linear(2 * cfg.phase_channels, cfg.width)
+        self.neighbours = NeighbourEncoder(cfg.window, cfg.neighbour_hidden, cfg.neighbour_dim)
+        self.neighbour_in = nn.Linear(cfg.neighbour_dim, cfg.width)
+        self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout)
+                                    for _ in range(cfg.global_blocks))
+        self.norm = nn.LayerNorm(cfg.width)
+        self.head = nn.Linear(cfg.width, 3)  # vx, vz (m/s), height (m)
+
+    def forward(self, local: torch.Tensor, phase: torch.Tensor, neighbours: torch.Tensor,
+                neighbour_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Predict the root path of each dancer.
+
+        Args:
+            local: normalised local motion (..., t, motion_dim); only rotations, positions and
+                velocities are read.
+            phase: per-frame phase features (..., t, d, 2).
+            neighbours: neighbour floor trajectories relative to this dancer's start (..., k, t, 2), m.
+            neighbour_mask: (..., k) True where a neighbour exists.
+        Returns:
+            horizontal velocity (..., t, 2) m/s and root height (..., t) m.
+        """
+        x = torch.cat([local[..., s] for s in local_blocks(self.layout)], dim=-1)
+        h = self.motion_in(x)
+        h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
+        mem_phase = self.phase_in(phase.flatten(-2))  # (..., t, c)
+        mem_phase = mem_phase + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
+        nb = self.neighbour_in(self.neighbours(neighbours.flatten(-2)))  # (..., k, c)
+        nb = nb * neighbour_mask.unsqueeze(-1).to(nb.dtype)  # absent neighbours give zero tokens
+        memory = torch.cat((mem_phase, nb), dim=-2)
+        lead = h.shape[:-2]
+        h, memory = h.reshape(-1, *h.shape[-2:]), memory.reshape(-1, *memory.shape[-2:])
+        for block in self.blocks:
+            h = block(h, block.cross_attn.project_kv(memory))
+        out = self.head(self.norm(h)).reshape(*lead, -1, 3)
+        return out[..., :2], out[..., 2]
+
+
+def training_neighbours(root_xz: torch.Tensor, mask: torch.Tensor, k: int,
+                        generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Neighbour inputs for training that mimic generation order.
+
+    At generation, a dancer sees only neighbours generated before it. Here every window
+    draws a random order of its dancers; dancer i gets the k nearest (by start position)
+    of the dancers before it in that order.
+
+    Args:
+        root_xz: world floor paths (b, m, t, 2), m; mask (b, m) real dancers.
+    Returns:
+        trajectories relative to each dancer's start (b, m, k, t, 2) and their mask (b, m, k).
+    """
+    b, m, t, _ = root_xz.shape
+    order = torch.argsort(torch.rand(b, m, generator=generator), dim=1)
+    rank = torch.argsort(order, dim=1).to(root_xz.device)  # position of each dancer in the order
+    start = root_xz[:, :, 0]  # (b, m, 2)
+    dist = torch.cdist(start, start)  # (b, m, m)
+    allowed = (rank[:, None, :] < rank[:, :, None]) & mask[:, None, :] & mask[:, :, None]
+    dist = dist.masked_fill(~allowed, float("inf"))
+    kk = min(k, m)
+    near = dist.topk(kk, dim=-1, largest=False)
+    idx, ok = near.indices, torch.isfinite(near.values)  # (b, m, kk)
+    paths = torch.gather(root_xz[:, None].expand(b, m, m, t, 2), 2, idx[..., None, None].expand(b, m, kk, t, 2))
+    rel = (paths - start[:, :, None, None, :]) * ok[..., None, None].to(paths.dtype)
+    if kk < k:  # fewer dancers than neighbour slots: pad
+        rel = torch.cat((rel, rel.new_zeros(b, m, k - kk, t, 2)), dim=2)
+        ok = torch.cat((ok, ok.new_zeros(b, m, k - kk)), dim=2)
+    return rel, ok
