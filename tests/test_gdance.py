@@ -1,3 +1,4 @@
+import logging
 import pickle
 import shutil
 
@@ -147,3 +148,98 @@ def test_dancer_subsets_are_deterministic_and_change_per_epoch(small_dataset):
         ds.set_epoch(epoch)
         changed |= first != [tuple(ds.dancer_subset(i)) for i in range(len(ds))]
     assert changed
+
+
+# ----------------------------------------------------------------------------- what all readers share
+def test_motion_at_another_frame_rate_is_resampled(small_dataset, tmp_path):
+    root, name = _copy(small_dataset, tmp_path)
+    original = gdance.load_sequence(root, name)
+    doubled_poses, doubled_trans = gdance.sample_motion(original.smpl_poses, original.root_trans,
+                                                        np.arange(2 * original.num_frames - 1) / 2)
+    data = _rewrite(root, name, smpl_poses=doubled_poses, root_trans=doubled_trans)
+    data["meta"]["fps"] = 60
+    _rewrite(root, name, meta=data["meta"])
+    again = gdance.load_sequence(root, name)
+    np.testing.assert_array_equal(again.smpl_poses, original.smpl_poses[:, : again.num_frames])
+    assert again.num_frames >= original.num_frames - 1
+
+
+def test_slerp_resampling_follows_the_rotation():
+    axis = np.array([0.0, 0.6, 0.8])
+    t = np.arange(11)
+    poses = np.zeros((11, 72))
+    poses[:, 3:6] = axis * (0.3 * t)[:, None]  # constant angular velocity, 0.3 rad per frame
+    poses[:, 0:3] = axis * 3.0  # and a constant root beyond half a turn
+    trans = np.stack([t, t**2, -t], 1).astype(np.float64)
+    times = np.array([0.0, 0.5, 2.25, 9.9, 10.0])
+    got_p, got_t = gdance.sample_motion(poses, trans, times)
+    np.testing.assert_allclose(got_p[:, 3:6], axis * (0.3 * times)[:, None], atol=1e-6)
+    np.testing.assert_allclose(got_p[:, 0:3], np.broadcast_to(axis * 3.0, (5, 3)), atol=1e-6)
+    np.testing.assert_allclose(got_t[:, 0], times, atol=1e-6)  # linear between frames
+    # averaging axis-angles would be wrong here: frames 0 and 1 of a half-turn-flipping axis
+    flip = np.zeros((2, 72))
+    flip[0, 3:6], flip[1, 3:6] = [0.0, 0.0, 3.0], [0.0, 0.0, -3.0]  # 3 rad and -3 rad: 0.28 rad apart
+    mid, _ = gdance.sample_motion(flip, np.zeros((2, 3)), np.array([0.5]))
+    assert abs(abs(mid[0, 5]) - np.pi) < 1e-5  # the half turn between them, not the identity
+    p30, t30 = gdance.resample_motion(poses, trans, 60, 30)
+    np.testing.assert_array_equal(p30, poses[::2].astype(np.float32))
+    assert gdance.resample_motion(poses, trans, 30, 25)[0].shape == (9, 72)
+
+
+def test_short_sequences_are_counted_in_the_log(small_dataset, caplog):
+    n = len(gdance.read_split(small_dataset, "train"))
+    with caplog.at_level(logging.INFO, logger="troupe.data.gdance"), pytest.raises(TroupeError, match="no usable"):
+        gdance.load_split(small_dataset, "train", min_frames=301, progress=False)
+    assert f"skipped {n} shorter than 301 frames" in caplog.text
+
+
+def test_features_are_computed_in_parallel_once_and_invalidated(tmp_path):
+    from troupe.data import music_synth
+
+    paths = []
+    for k in range(3):
+        paths.append(music_synth.write_wav(music_synth.synthesize("rock", 2.0, seed=k, sr=8000),
+                                           tmp_path / f"t{k}.wav"))
+    paths.append(tmp_path / "copy.wav")
+    paths[-1].write_bytes(paths[0].read_bytes())  # same content: computed once
+    cache = tmp_path / "cache"
+    assert gdance.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 3
+    assert len(list((cache / "features").glob("*.npz"))) == 3
+    assert gdance.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 0
+    assert gdance.precompute_music_features(paths, fps=25, cache=cache, workers=2, progress=False) == 3
+    music_synth.write_wav(music_synth.synthesize("rock", 2.0, seed=9, sr=8000), paths[1])  # the file changes
+    assert gdance.precompute_music_features(paths, cache=cache, workers=1, progress=False) == 1
+    broken = tmp_path / "broken.wav"
+    broken.write_bytes(b"RIFF....not audio")
+    assert gdance.precompute_music_features([broken], cache=cache, progress=False) == 1  # left for the reader
+    with pytest.raises(TroupeError, match="broken.wav"):
+        gdance.cached_music_features(broken, cache=cache)
+
+
+def test_dataset_statistics_are_exact_and_cached(small_dataset, tmp_path, monkeypatch):
+    from troupe import motion
+
+    seqs = gdance.load_split(small_dataset, "train", progress=False)
+    layout = MotionLayout()
+    mean, std = gdance.dataset_statistics(seqs, layout, cache=tmp_path)
+    frames = np.concatenate([motion.pack_numpy(layout, s.smpl_poses, s.root_trans).reshape(-1, layout.dim)
+                             for s in seqs]).astype(np.float64)
+    np.testing.assert_allclose(mean, frames.mean(0), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(std, frames.std(0), rtol=1e-4, atol=1e-5)
+    assert mean.shape == (layout.dim,) and mean.dtype == np.float32
+    monkeypatch.setattr(motion, "pack_numpy", lambda *a: pytest.fail("statistics were not cached"))
+    again = gdance.dataset_statistics(list(reversed(seqs)), layout, cache=tmp_path)
+    np.testing.assert_array_equal(again[0], mean)
+    monkeypatch.undo()
+    other = gdance.dataset_statistics(seqs, MotionLayout(contact_height=0.05), cache=tmp_path)
+    assert len(list((tmp_path / "stats").glob("*.npz"))) == 2 and other[0].shape == mean.shape
+
+
+def test_any_layout_dispatcher(small_dataset, tmp_path):
+    assert gdance.detect_layout(small_dataset) == "gdance"
+    seqs = gdance.load_dataset_split(small_dataset, "test", progress=False)
+    assert [s.name for s in seqs] == [s.name for s in gdance.load_split(small_dataset, "test", progress=False)]
+    with pytest.raises(TroupeError, match="not a dataset folder"):
+        gdance.load_dataset_split(tmp_path, "train", progress=False)
+    with pytest.raises(TroupeError, match="unknown dataset kind"):
+        gdance.load_dataset_split(small_dataset, "train", kind="h36m")

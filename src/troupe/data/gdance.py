@@ -1,4 +1,5 @@
-"""Reading a dataset in the AIOZ-GDance layout (the real one or ``troupe data synth``'s).
+"""Reading a dataset in the AIOZ-GDance layout (the real one, ``troupe data synth``'s or
+``troupe data build``'s), and what every dataset reader shares.
 
 Layout::
 
@@ -7,19 +8,27 @@ Layout::
     DATASET/music/<seq>.wav          (or .mp3 / .ogg / .flac)
     DATASET/{train,val,test}_split_sequence_names.txt
 
-Music features are computed once per audio file and cached by content hash (see
-:func:`cached_music_features`), so a second run or a second split costs nothing.
+Shared by all readers (:mod:`troupe.data.aistpp` too): :class:`GroupSequence`, the music
+feature cache (:func:`cached_music_features`, filled in parallel by
+:func:`precompute_music_features`), resampling with slerp (:func:`sample_motion`), the
+loading loop with its skip rules (:func:`collect_sequences`), normalisation statistics
+(:func:`dataset_statistics`) and the dispatcher :func:`load_dataset_split`, which reads
+any supported layout. Dimension legend: ``n`` dancers, ``t`` frames, ``d`` frame size.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import hashlib
 import logging
+import multiprocessing
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterable
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from troupe import audio, skeleton
@@ -33,6 +42,10 @@ log = logging.getLogger(__name__)
 MUSIC_SUFFIXES: tuple[str, ...] = (".wav", ".mp3", ".ogg", ".flac")
 #: Bump when the feature extraction changes, so stale cache entries are not reused.
 FEATURE_CACHE_VERSION = 1
+#: Bump when the normalisation statistics change meaning.
+STATS_CACHE_VERSION = 1
+#: Layouts :func:`load_dataset_split` reads.
+DATASET_KINDS: tuple[str, ...] = ("auto", "gdance", "aistpp", "aistm")
 
 
 @dataclass(frozen=True)
@@ -63,13 +76,19 @@ class GroupSequence:
         return skeleton.smpl_to_joints(self.smpl_poses, self.root_trans)
 
 
+# ----------------------------------------------------------------------------- reading files
 def read_split(root: str | Path, split: str) -> list[str]:
     """Sequence names listed in ``root``'s split file for ``split`` (train / val / test)."""
     path = Path(root) / f"{split}_split_sequence_names.txt"
     if not path.is_file():
         raise TroupeError(f"{path} not found; is {root} a dataset in the AIOZ-GDance layout?")
-    names = [line.strip() for line in path.read_text().splitlines() if line.strip()]
-    return [n[:-4] if n.endswith(".pkl") else n for n in names]
+    return read_name_list(path)
+
+
+def read_name_list(path: Path) -> list[str]:
+    """Names in a list file, one a line; blank lines and ``#`` comments skipped, ``.pkl`` dropped."""
+    names = [line.split("#", 1)[0].strip() for line in path.read_text().splitlines()]
+    return [n[:-4] if n.endswith(".pkl") else n for n in names if n]
 
 
 def read_motion(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -112,26 +131,119 @@ def read_motion(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
     return poses, trans, meta
 
 
-def find_music(root: str | Path, name: str) -> Path:
-    """The audio file of sequence ``name`` in ``root/music``."""
+def find_audio(folder: Path, stem: str) -> Path | None:
+    """``folder/stem`` with the first of MUSIC_SUFFIXES that exists, else None."""
     for suffix in MUSIC_SUFFIXES:
-        path = Path(root) / "music" / f"{name}{suffix}"
+        path = folder / f"{stem}{suffix}"
         if path.is_file():
             return path
-    raise TroupeError(f"no music for {name} in {Path(root) / 'music'} (looked for {', '.join(MUSIC_SUFFIXES)})")
+    return None
 
 
+def find_music(root: str | Path, name: str) -> Path:
+    """The audio file of sequence ``name`` in ``root/music``."""
+    path = find_audio(Path(root) / "music", name)
+    if path is None:
+        raise TroupeError(f"no music for {name} in {Path(root) / 'music'} (looked for {', '.join(MUSIC_SUFFIXES)})")
+    return path
+
+
+# ----------------------------------------------------------------------------- resampling
+def sample_motion(smpl_poses: np.ndarray, root_trans: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Motion at fractional frame times: rotations by slerp per joint, translation linearly.
+
+    Args:
+        smpl_poses: (..., t, 72) axis-angle.
+        root_trans: (..., t, 3) metres.
+        times: (u,) frame positions, clipped to [0, t - 1]; whole numbers copy frames exactly.
+    Returns:
+        (smpl_poses (..., u, 72), root_trans (..., u, 3)) float32.
+    """
+    poses = np.asarray(smpl_poses, dtype=np.float64)
+    trans = np.asarray(root_trans, dtype=np.float64)
+    t = poses.shape[-2]
+    times = np.clip(np.asarray(times, dtype=np.float64).reshape(-1), 0.0, t - 1)
+    i0 = np.floor(times).astype(np.int64)
+    i1 = np.minimum(i0 + 1, t - 1)
+    w = times - i0
+    aa = torch.from_numpy(poses.reshape(*poses.shape[:-1], skeleton.NUM_JOINTS, 3))
+    r0 = skeleton.axis_angle_to_matrix(aa[..., i0, :, :])  # (..., u, 24, 3, 3)
+    r1 = skeleton.axis_angle_to_matrix(aa[..., i1, :, :])
+    rel = skeleton.matrix_to_axis_angle(r0.transpose(-1, -2) @ r1)  # (..., u, 24, 3)
+    step = skeleton.axis_angle_to_matrix(rel * torch.from_numpy(w)[:, None, None])
+    slerped = skeleton.matrix_to_axis_angle(r0 @ step).numpy().reshape(*poses.shape[:-2], len(times), -1)
+    out_poses = np.where((w == 0)[:, None], poses[..., i0, :], slerped)
+    out_trans = trans[..., i0, :] * (1 - w)[:, None] + trans[..., i1, :] * w[:, None]
+    return out_poses.astype(np.float32), out_trans.astype(np.float32)
+
+
+def resample_motion(smpl_poses: np.ndarray, root_trans: np.ndarray, src_fps: float,
+                    dst_fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Resample (..., t, 72) / (..., t, 3) motion from ``src_fps`` to ``dst_fps`` (see :func:`sample_motion`).
+
+    Output frame k is at source time k / dst_fps; 60 -> 30 fps keeps every other frame exactly.
+    """
+    if not (src_fps > 0 and dst_fps > 0):
+        raise TroupeError(f"frame rates must be positive, got {src_fps} and {dst_fps}")
+    if src_fps == dst_fps:
+        return np.asarray(smpl_poses, dtype=np.float32), np.asarray(root_trans, dtype=np.float32)
+    t = np.asarray(smpl_poses).shape[-2]
+    count = int(np.floor((t - 1) * dst_fps / src_fps + 1e-9)) + 1
+    return sample_motion(smpl_poses, root_trans, np.arange(count) * (src_fps / dst_fps))
+
+
+#: Share of frames whose lowest foot joint may be below the floor found by :func:`floor_offset`.
+FLOOR_PERCENTILE = 5.0
+
+
+def floor_offset(smpl_poses: np.ndarray, root_trans: np.ndarray) -> float:
+    """Height (m) of the floor under one dancer: the FLOOR_PERCENTILE-th percentile over
+    frames of the lowest foot joint, so a few glitched frames below the floor do not lift it.
+
+    ``smpl_poses`` (t, 72), ``root_trans`` (t, 3).
+    """
+    feet = skeleton.smpl_to_joints(smpl_poses, root_trans)[:, list(skeleton.FOOT_JOINTS), 1]
+    return float(np.percentile(feet.min(axis=1), FLOOR_PERCENTILE))
+
+
+def grounded(smpl_poses: np.ndarray, root_trans: np.ndarray) -> np.ndarray:
+    """``root_trans`` (t, 3) float32 shifted in y so the floor (see :func:`floor_offset`) is at y = 0."""
+    out = np.array(root_trans, dtype=np.float32)
+    out[:, 1] -= floor_offset(smpl_poses, root_trans)
+    return out
+
+
+# ----------------------------------------------------------------------------- feature cache
 def cache_dir() -> Path:
     """Folder of the feature cache: $TROUPE_CACHE, else ~/.cache/troupe."""
     return Path(os.environ.get("TROUPE_CACHE", Path.home() / ".cache" / "troupe"))
 
 
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
+def file_digest(path: Path) -> str:
+    """Content hash of a file, remembered per (path, size, mtime) so a file shared by many
+    sequences (AIST++ music) is read once per process."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()[:24]
+    return _DIGESTS[key]
+
+
+def feature_cache_entry(path: str | Path, fps: int = FPS, cache: Path | None = None) -> Path:
+    """Cache file of ``path``'s features: keyed by content hash, fps and FEATURE_CACHE_VERSION."""
+    folder = (cache or cache_dir()) / "features"
+    return folder / f"{file_digest(Path(path))}_fps{fps}_v{FEATURE_CACHE_VERSION}.npz"
+
+
 def cached_music_features(path: str | Path, fps: int = FPS, cache: Path | None = None) -> audio.MusicFeatures:
     """Music features of ``path``, computed once and cached under the file's content hash."""
     path = Path(path)
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:24]
-    folder = (cache or cache_dir()) / "features"
-    entry = folder / f"{digest}_fps{fps}_v{FEATURE_CACHE_VERSION}.npz"
+    if not path.is_file():
+        raise TroupeError(f"music file {path} does not exist")
+    entry = feature_cache_entry(path, fps, cache)
     if entry.is_file():
         try:
             with np.load(entry) as z:
@@ -142,53 +254,115 @@ def cached_music_features(path: str | Path, fps: int = FPS, cache: Path | None =
         except (OSError, KeyError, ValueError):
             log.warning("ignoring unreadable cache entry %s", entry)
     feats = audio.music_features(path, fps=fps)
-    folder.mkdir(parents=True, exist_ok=True)
+    entry.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(entry) as tmp:
         np.savez(tmp, features=feats.features, beat_frames=feats.beat_frames, fps=feats.fps,
                  tempo_bpm=feats.tempo_bpm, duration_s=feats.duration_s)
     return feats
 
 
-def _crop_music(feats: audio.MusicFeatures, frames: int) -> audio.MusicFeatures:
+def default_workers() -> int:
+    """Feature worker processes by default: min(4, CPU count)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def _fill_cache(path: Path, fps: int, cache: Path) -> bool:
+    """Worker: compute and cache one file's features; False if the file is broken."""
+    try:
+        cached_music_features(path, fps=fps, cache=cache)
+    except TroupeError:
+        return False
+    return True
+
+
+def precompute_music_features(paths: Iterable[str | Path], fps: int = FPS, cache: Path | None = None,
+                              workers: int | None = None, progress: bool = True) -> int:
+    """Fill the feature cache for ``paths`` in parallel processes; returns how many were computed.
+
+    Files already cached (same content, fps and FEATURE_CACHE_VERSION) cost only a hash;
+    files with the same content are computed once. Broken or missing files are skipped
+    here and reported by the reader that loads them.
+    """
+    cache = Path(cache or cache_dir())
+    todo: dict[Path, Path] = {}
+    for path in dict.fromkeys(Path(p) for p in paths):
+        try:
+            entry = feature_cache_entry(path, fps, cache)
+        except OSError:
+            continue
+        if not entry.is_file():
+            todo.setdefault(entry, path)
+    if not todo:
+        return 0
+    files = list(todo.values())
+    workers = default_workers() if workers is None else max(1, int(workers))
+    bar = tqdm(total=len(files), desc="music features", unit="file", disable=not progress)
+    # The first file is done here: it compiles librosa's numba kernels, which forked
+    # workers then inherit instead of each compiling them again (seconds per process).
+    _fill_cache(files[0], fps, cache)
+    bar.update()
+    rest = files[1:]
+    if workers == 1 or len(rest) < 2:
+        for path in rest:
+            _fill_cache(path, fps, cache)
+            bar.update()
+    else:
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if "fork" in methods else None)
+        with concurrent.futures.ProcessPoolExecutor(min(workers, len(rest)), mp_context=context) as pool:
+            for _ in concurrent.futures.as_completed([pool.submit(_fill_cache, p, fps, cache) for p in rest]):
+                bar.update()
+    bar.close()
+    return len(files)
+
+
+def crop_music(feats: audio.MusicFeatures, frames: int) -> audio.MusicFeatures:
+    """The first ``frames`` frames of ``feats``."""
     return audio.MusicFeatures(
         features=feats.features[:frames], beat_frames=feats.beat_frames[feats.beat_frames < frames],
         fps=feats.fps, tempo_bpm=feats.tempo_bpm, duration_s=min(feats.duration_s, frames / feats.fps),
     )
 
 
-def load_sequence(root: str | Path, name: str, fps: int = FPS, cache: Path | None = None) -> GroupSequence:
-    """Load one sequence with its (cached) music features, both cropped to the shorter length."""
-    root = Path(root)
-    poses, trans, meta = read_motion(root / "motions_smpl" / f"{name}.pkl")
-    src_fps = int(meta.get("fps", fps))
-    if src_fps != fps:
-        raise TroupeError(f"{name}: motion is at {src_fps} fps but {fps} fps was asked for")
-    music_path = find_music(root, name)
+# ----------------------------------------------------------------------------- sequences
+def make_sequence(name: str, poses: np.ndarray, trans: np.ndarray, music_path: Path, fps: int,
+                  cache: Path | None = None) -> GroupSequence:
+    """A GroupSequence from (n, t, 72) / (n, t, 3) motion at ``fps`` and its music file,
+    both cropped to the shorter length (a warning when they differ by over a second)."""
     feats = cached_music_features(music_path, fps=fps, cache=cache)
     frames = min(poses.shape[1], feats.num_frames)
     if abs(poses.shape[1] - feats.num_frames) > fps:
         log.warning("%s: motion has %d frames but music %d; using the first %d", name, poses.shape[1],
                     feats.num_frames, frames)
     return GroupSequence(name=name, smpl_poses=poses[:, :frames], root_trans=trans[:, :frames],
-                         music=_crop_music(feats, frames), music_path=music_path, fps=fps)
+                         music=crop_music(feats, frames), music_path=music_path, fps=fps)
 
 
-def load_split(root: str | Path, split: str, fps: int = FPS, min_frames: int = 1, skip_broken: bool = False,
-               progress: bool = True, cache: Path | None = None) -> list[GroupSequence]:
-    """Load every sequence of a split.
+def load_sequence(root: str | Path, name: str, fps: int = FPS, cache: Path | None = None) -> GroupSequence:
+    """Load one sequence with its (cached) music features, both cropped to the shorter length.
 
-    Sequences shorter than ``min_frames`` are skipped and counted in the log. A broken
-    file (bad shapes, NaN, missing music) raises TroupeError naming it, unless
-    ``skip_broken`` is True, which skips it with a warning.
+    Motion stored at another frame rate (``meta["fps"]``) is resampled to ``fps``.
     """
     root = Path(root)
-    if not (root / "motions_smpl").is_dir():
-        raise TroupeError(f"{root} has no motions_smpl folder; is it a dataset in the AIOZ-GDance layout?")
-    names = read_split(root, split)
+    poses, trans, meta = read_motion(root / "motions_smpl" / f"{name}.pkl")
+    src_fps = float(meta.get("fps", fps))
+    poses, trans = resample_motion(poses, trans, src_fps, fps)
+    return make_sequence(name, poses, trans, find_music(root, name), fps, cache)
+
+
+def collect_sequences(names: list[str], load_one: Callable[[str], GroupSequence], where: str,
+                      min_frames: int = 1, skip_broken: bool = False, progress: bool = True) -> list[GroupSequence]:
+    """Load ``names`` with ``load_one``, the rules every reader shares.
+
+    Sequences shorter than ``min_frames`` are skipped and counted in the log. A broken
+    one (TroupeError: bad shapes, NaN, missing music) stops the load with that error,
+    which names the file, unless ``skip_broken``, which skips it with a warning.
+    ``where`` names the split and dataset in messages.
+    """
     out, short, broken = [], 0, 0
-    for name in tqdm(names, desc=f"loading {split}", unit="seq", disable=not progress):
+    for name in tqdm(names, desc=f"loading {where}", unit="seq", disable=not progress):
         try:
-            seq = load_sequence(root, name, fps=fps, cache=cache)
+            seq = load_one(name)
         except TroupeError as exc:
             if not skip_broken:
                 raise
@@ -200,8 +374,115 @@ def load_split(root: str | Path, split: str, fps: int = FPS, min_frames: int = 1
             continue
         out.append(seq)
     if short or broken:
-        log.info("%s split: kept %d sequences, skipped %d shorter than %d frames and %d broken",
-                 split, len(out), short, min_frames, broken)
+        log.info("%s: kept %d sequences, skipped %d shorter than %d frames and %d broken",
+                 where, len(out), short, min_frames, broken)
     if not out:
-        raise TroupeError(f"no usable sequences in the {split} split of {root}")
+        raise TroupeError(f"no usable sequences in {where}")
     return out
+
+
+def load_split(root: str | Path, split: str, fps: int = FPS, min_frames: int = 1, skip_broken: bool = False,
+               progress: bool = True, cache: Path | None = None, workers: int | None = None) -> list[GroupSequence]:
+    """Load every sequence of a split of an AIOZ-GDance-layout dataset.
+
+    Music features are first computed for the whole split in ``workers`` processes
+    (see :func:`precompute_music_features`); then see :func:`collect_sequences` for
+    the skip rules (``min_frames``, ``skip_broken``).
+    """
+    root = Path(root)
+    if not (root / "motions_smpl").is_dir():
+        raise TroupeError(f"{root} has no motions_smpl folder; is it a dataset in the AIOZ-GDance layout?")
+    names = read_split(root, split)
+    music = [p for p in (find_audio(root / "music", n) for n in names) if p is not None]
+    precompute_music_features(music, fps=fps, cache=cache, workers=workers, progress=progress)
+    return collect_sequences(names, lambda n: load_sequence(root, n, fps=fps, cache=cache),
+                             f"the {split} split of {root}", min_frames, skip_broken, progress)
+
+
+# ----------------------------------------------------------------------------- any layout
+def detect_layout(root: str | Path, split: str | None = None) -> str:
+    """The layout of dataset folder ``root``: "gdance", "aistm" or "aistpp".
+
+    ``motions_smpl/`` means AIOZ-GDance; ``motions/`` means AIST++, or AIST-M when a
+    pair list ``aistm_<split>_pairs.txt`` (any split when ``split`` is None) is there.
+    """
+    root = Path(root)
+    if (root / "motions_smpl").is_dir():
+        return "gdance"
+    if (root / "motions").is_dir():
+        pairs = [root / f"aistm_{split}_pairs.txt"] if split else list(root.glob("aistm_*_pairs.txt"))
+        return "aistm" if any(p.is_file() for p in pairs) else "aistpp"
+    raise TroupeError(f"{root} is not a dataset folder: expected motions_smpl/ (AIOZ-GDance) or motions/ "
+                      "(AIST++ / AIST-M)")
+
+
+def load_dataset_split(root: str | Path, split: str, kind: str = "auto", fps: int = FPS, min_frames: int = 1,
+                       skip_broken: bool = False, progress: bool = True, cache: Path | None = None,
+                       workers: int | None = None) -> list[GroupSequence]:
+    """Load ``split`` of the dataset at ``root`` in any supported layout as GroupSequences.
+
+    ``kind`` is "gdance", "aistpp", "aistm" or "auto" (see :func:`detect_layout`). The
+    other arguments mean what they mean in :func:`load_split`; every reader returns
+    motion at ``fps`` with music features, so training treats all datasets alike.
+    """
+    if kind not in DATASET_KINDS:
+        raise TroupeError(f"unknown dataset kind {kind!r}; choose from {', '.join(DATASET_KINDS)}")
+    if kind == "auto":
+        kind = detect_layout(root, split)
+    common = dict(fps=fps, min_frames=min_frames, skip_broken=skip_broken, progress=progress, cache=cache,
+                  workers=workers)
+    if kind == "gdance":
+        return load_split(root, split, **common)
+    from troupe.data import aistpp  # imports this module
+
+    if kind == "aistpp":
+        return aistpp.load_aistpp_split(root, split, **common)
+    return aistpp.load_aistm_split(root, split, **common)
+
+
+# ----------------------------------------------------------------------------- statistics
+def _statistics_key(sequences: list[GroupSequence], layout) -> str:
+    """Hash of the layout and every sequence's name, frame rate and motion arrays."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(f"v{STATS_CACHE_VERSION} {layout!r} {layout.dim}".encode())
+    for seq in sorted(sequences, key=lambda s: s.name):
+        h.update(f"|{seq.name}|{seq.fps}|{seq.smpl_poses.shape}".encode())
+        h.update(np.ascontiguousarray(seq.smpl_poses, dtype=np.float32).tobytes())
+        h.update(np.ascontiguousarray(seq.root_trans, dtype=np.float32).tobytes())
+    return h.hexdigest()
+
+
+def dataset_statistics(sequences: list[GroupSequence], layout, cache: Path | None = None,
+                       progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension mean and standard deviation of ``layout``'s frame vectors over every
+    frame of every dancer of ``sequences``: two float32 arrays (d,).
+
+    Cached under ``$TROUPE_CACHE/stats`` by a hash of the layout and the sequences'
+    names and motion, so a second call on the same data costs one pass of hashing.
+    The std is the population one and not floored (``Normalizer`` floors it).
+    """
+    from troupe.motion import pack_numpy
+
+    if not sequences:
+        raise TroupeError("cannot compute statistics of zero sequences")
+    entry = (cache or cache_dir()) / "stats" / f"{_statistics_key(sequences, layout)}.npz"
+    if entry.is_file():
+        try:
+            with np.load(entry) as z:
+                return z["mean"], z["std"]
+        except (OSError, KeyError, ValueError):
+            log.warning("ignoring unreadable cache entry %s", entry)
+    count, mean, m2 = 0, np.zeros(layout.dim), np.zeros(layout.dim)
+    for seq in tqdm(sequences, desc="statistics", unit="seq", disable=not progress):
+        frames = pack_numpy(layout, seq.smpl_poses, seq.root_trans).reshape(-1, layout.dim).astype(np.float64)
+        k, mu = frames.shape[0], frames.mean(0)
+        # Chan et al.'s pairwise update: exact, and stable over millions of frames
+        delta = mu - mean
+        m2 += ((frames - mu) ** 2).sum(0) + delta**2 * count * k / (count + k)
+        mean += delta * k / (count + k)
+        count += k
+    out_mean, out_std = mean.astype(np.float32), np.sqrt(m2 / count).astype(np.float32)
+    entry.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(entry) as tmp:
+        np.savez(tmp, mean=out_mean, std=out_std)
+    return out_mean, out_std
