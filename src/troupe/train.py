@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,7 @@ class PDVAEModule(L.LightningModule):
         self.cfg = TrainConfig.from_dict(config)
         self.model = PDVAE(self.cfg.model)
         self.skipped_steps = 0
+        self.start_mixture: dict | None = None  # fitted on the training data's start positions
 
     def training_step(self, batch, batch_idx):
         out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
@@ -81,7 +83,8 @@ class PDVAEModule(L.LightningModule):
         return torch.optim.Adam(self.model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["troupe"] = {"version": __version__, "config": self.cfg.to_dict()}
+        checkpoint["troupe"] = {"version": __version__, "config": self.cfg.to_dict(),
+                                "start_mixture": self.start_mixture}
 
 
 class GroupDataModule(L.LightningDataModule):
@@ -165,6 +168,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     if len(dm.train_set) == 0:
         raise TroupeError(f"no training windows of {cfg.model.window} frames in {data}")
     module = PDVAEModule(cfg.to_dict())
+    module.start_mixture = start_mixture_of(dm.train_set.sequences, cfg.seed)
     if ckpt_path is None:
         fit_normalizers(module.model, dm.train_set, seed=cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
@@ -227,6 +231,45 @@ def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> 
         "phase_channels": int(kl.numel()),
         "skipped_steps": module.skipped_steps,
     }
+
+
+def start_mixture_of(sequences, seed: int = 0) -> dict:
+    """The start-position mixture (plain data) of a list of GroupSequence."""
+    from troupe.start_positions import fit_start_mixture
+
+    return fit_start_mixture([seq.root_trans[:, 0][:, [0, 2]] for seq in sequences], seed=seed)
+
+
+#: The model that ships with troupe (see checkpoints/README.md); $TROUPE_CHECKPOINT overrides it.
+SHIPPED_NAME = "troupe-synth-tiny.ckpt"
+
+
+def shipped_checkpoint() -> Path:
+    """Path of the default checkpoint: $TROUPE_CHECKPOINT, else checkpoints/ of the source tree."""
+    env = os.environ.get("TROUPE_CHECKPOINT")
+    path = Path(env) if env else Path(__file__).resolve().parents[2] / "checkpoints" / SHIPPED_NAME
+    if not path.is_file():
+        raise TroupeError(f"no shipped model at {path}; pass --checkpoint CKPT (train one with troupe train)")
+    return path
+
+
+def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start_mixture: dict | None = None,
+                      overwrite: bool = False) -> Path:
+    """Write a slim checkpoint for generation: weights (fp16 if ``half``), config, mixture, version.
+
+    Drops optimizer and loop state; :func:`load_checkpoint` reads it like any checkpoint.
+    """
+    ckpt = torch.load(src, map_location="cpu", weights_only=True)
+    if "troupe" not in ckpt:
+        raise TroupeError(f"{src} is not a troupe checkpoint")
+    state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in ckpt["state_dict"].items()}
+    info = dict(ckpt["troupe"])
+    if start_mixture is not None:
+        info["start_mixture"] = start_mixture
+    slim = {"state_dict": state, "troupe": info, "global_step": ckpt.get("global_step", 0)}
+    with atomic_path(dst, overwrite=overwrite) as tmp:
+        torch.save(slim, tmp)
+    return Path(dst)
 
 
 def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE, TrainConfig, dict]:

@@ -1,0 +1,304 @@
+"""Music -> a :class:`~troupe.choreography.Choreography` for any number of dancers.
+
+How one track of any length becomes one continuous dance:
+
+1. The music is cut into overlapping windows of the model's length (hop half a window;
+   the last window ends at the track's end). For each window the prior and the music
+   keys/values run once, shared by every dancer.
+2. Each dancer draws its latent noise once, so it keeps its identity across windows.
+   Amplitude, frequency and offset follow each window's prior; the phase shift of a
+   window is chosen so every phase channel continues the previous window's periodic
+   curve at the middle of their overlap (the closed-form curve extended in time).
+3. Dancers are decoded in batches of bounded size. Overlapping windows are cross-faded
+   (linear weights summing to one); 6D rotations are blended and re-orthonormalised.
+4. Global motion, window by window: the k-nearest-neighbour graph of the dancers'
+   positions at the window start is coloured so no two neighbours share a colour; one
+   batched pass per colour predicts root velocity and height, each dancer conditioned on
+   the trajectories of its nearest neighbours among earlier colours. The number of
+   sequential passes is the number of colours (at most the graph's degree + 1), whatever N.
+5. A final collision pass pushes apart any two pelvises closer than ``min_distance``
+   (smoothly in time), and joints come from the skeleton's FK.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.ndimage import gaussian_filter1d
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from troupe import __version__, audio, skeleton
+from troupe.choreography import Choreography, file_sha256
+from troupe.errors import TroupeError
+from troupe.model.global_motion import integrate
+from troupe.model.pdvae import PDVAE
+from troupe.model.phase import PhaseParams, periodic_curve, phase_features, wrap_cycles
+from troupe.start_positions import check_spacing, formation, sample_start_positions
+
+#: Limits that keep a typo from asking for a week of compute; raise with the API's arguments.
+MAX_DANCERS = 10_000
+MAX_SECONDS = 1800.0
+#: Pelvises closer than this (m) after generation are pushed apart.
+MIN_DISTANCE = 0.7
+
+
+def window_starts(total: int, window: int) -> list[int]:
+    """Window start frames: hop half a window, the last window ends at ``total`` (total >= window)."""
+    hop = max(1, window // 2)
+    starts = list(range(0, total - window + 1, hop))
+    if starts[-1] != total - window:
+        starts.append(total - window)
+    return starts
+
+
+def blend_weights(starts: list[int], window: int) -> list[np.ndarray]:
+    """Per-window frame weights (window,) that cross-fade linearly and sum to 1 on every frame.
+
+    Each window ramps up over its overlap with the previous one and down over its overlap
+    with the next; the ramps are then normalised by their per-frame sum (the last window
+    may overlap two others).
+    """
+    raw = []
+    for i, s in enumerate(starts):
+        w = np.ones(window)
+        if i > 0:
+            overlap = starts[i - 1] + window - s
+            w[:overlap] = np.minimum(w[:overlap], (np.arange(overlap) + 0.5) / overlap)
+        if i + 1 < len(starts):
+            overlap = s + window - starts[i + 1]
+            w[window - overlap:] = np.minimum(w[window - overlap:], 1 - (np.arange(overlap) + 0.5) / overlap)
+        raw.append(w)
+    total = np.zeros(starts[-1] + window)
+    for s, w in zip(starts, raw):
+        total[s:s + window] += w
+    return [(w / total[s:s + window]).astype(np.float32) for s, w in zip(starts, raw)]
+
+
+def colour_graph(pos: np.ndarray, k: int) -> np.ndarray:
+    """Greedy colouring (largest degree first) of the symmetric k-NN graph of points (n, 2) -> (n,) ints."""
+    n = len(pos)
+    if n == 1:
+        return np.zeros(1, dtype=np.int64)
+    kk = min(k, n - 1)
+    _, idx = cKDTree(pos).query(pos, kk + 1)
+    nbrs = [set() for _ in range(n)]
+    for i, row in enumerate(np.atleast_2d(idx)):
+        for j in row[1:]:
+            nbrs[i].add(int(j))
+            nbrs[int(j)].add(i)
+    colour = np.full(n, -1, dtype=np.int64)
+    for i in sorted(range(n), key=lambda v: -len(nbrs[v])):
+        used = {colour[j] for j in nbrs[i]}
+        c = 0
+        while c in used:
+            c += 1
+        colour[i] = c
+    return colour
+
+
+def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, iterations: int = 8) -> np.ndarray:
+    """Push apart pelvises closer than ``min_distance`` (root paths (n, t, 2), m); returns new paths.
+
+    Each iteration finds close pairs per frame with a k-d tree, moves both dancers apart
+    along their separation, and smooths the corrections over time (sigma 4 frames) so
+    nobody jitters.
+    """
+    paths = root_xz.astype(np.float64).copy()
+    n, t, _ = paths.shape
+    if n < 2:
+        return paths.astype(root_xz.dtype)
+    for _ in range(iterations):
+        push = np.zeros_like(paths)
+        hits = 0
+        for f in range(t):
+            pairs = cKDTree(paths[:, f]).query_pairs(min_distance, output_type="ndarray")
+            if len(pairs) == 0:
+                continue
+            hits += len(pairs)
+            d = paths[pairs[:, 1], f] - paths[pairs[:, 0], f]
+            dist = np.linalg.norm(d, axis=-1, keepdims=True)
+            unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
+            shove = 0.5 * (min_distance * 1.05 - dist) * unit
+            np.add.at(push[:, f], pairs[:, 0], -shove)
+            np.add.at(push[:, f], pairs[:, 1], shove)
+        if hits == 0:
+            break
+        paths += gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 2.0
+    return paths.astype(root_xz.dtype)
+
+
+@dataclass
+class _Track:
+    """Per-window music work, shared by all dancers: prior params (d,) and decoder keys/values."""
+
+    start: int
+    prior: PhaseParams
+    kv: list
+
+
+class DanceGenerator:
+    """Load a checkpoint once, then generate dances for any music and any number of dancers.
+
+    >>> gen = DanceGenerator.from_checkpoint("checkpoints/troupe-tiny.ckpt")   # doctest: +SKIP
+    >>> dance = gen.generate("song.mp3", dancers=8, seed=1)                    # doctest: +SKIP
+    >>> dance.save("dance.npz")                                               # doctest: +SKIP
+    """
+
+    def __init__(self, model: PDVAE, checkpoint_info: dict | None = None, checkpoint_name: str = ""):
+        self.model = model.eval()
+        self.info = checkpoint_info or {}
+        self.checkpoint_name = checkpoint_name
+        self.cfg = model.cfg
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None) -> "DanceGenerator":
+        """Load ``path``, or the shipped model when None."""
+        from troupe.train import load_checkpoint, shipped_checkpoint
+
+        path = Path(path) if path else shipped_checkpoint()
+        model, _, ckpt = load_checkpoint(path)
+        return cls(model, ckpt.get("troupe", {}), path.name)
+
+    # ------------------------------------------------------------------ public API
+    def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
+                 formation_name: str | None = None, start: np.ndarray | None = None, batch: int = 64,
+                 progress: bool = False, max_dancers: int = MAX_DANCERS) -> Choreography:
+        """Generate a dance.
+
+        Args:
+            music: an audio file path, or precomputed :class:`troupe.audio.MusicFeatures`.
+            dancers: how many (1 .. max_dancers).
+            seed: the same seed gives the same dance.
+            duration: seconds from the start of the music (default: all of it).
+            formation_name / start: a named formation, or start positions (n, 2) in metres;
+                neither: sampled from the checkpoint's start-position mixture (else a grid).
+            batch: dancers decoded at once (bounds memory).
+        """
+        if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
+            raise TroupeError(f"--dancers must be between 1 and {max_dancers}, got {dancers}")
+        meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
+        if isinstance(music, audio.MusicFeatures):
+            feats = music
+        else:
+            path = Path(music)
+            if duration is not None and duration > MAX_SECONDS:
+                raise TroupeError(f"--duration is limited to {MAX_SECONDS:.0f} s")
+            feats = audio.music_features(path, fps=self.cfg.fps)
+            meta.update(music=str(path), music_sha256=file_sha256(path))
+        total = feats.num_frames
+        if duration is not None:
+            want = int(round(duration * self.cfg.fps))
+            if want > total:
+                raise TroupeError(f"--duration {duration:g} s is longer than the music ({total / self.cfg.fps:.1f} s)")
+            total = max(1, want)
+        if total / self.cfg.fps > MAX_SECONDS:
+            raise TroupeError(f"music longer than {MAX_SECONDS:.0f} s; pass --duration to use part of it")
+        pos0 = self._start_positions(dancers, seed, formation_name, start)
+        poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress)
+        joints = skeleton.smpl_to_joints(poses, root)
+        return Choreography(poses, root, joints, self.cfg.fps, meta)
+
+    # ------------------------------------------------------------------ internals
+    def _start_positions(self, n, seed, name, start) -> np.ndarray:
+        if start is not None:
+            pos = np.asarray(start, dtype=np.float32)
+            if pos.shape != (n, 2):
+                raise TroupeError(f"need {n} start positions of [x, z], got shape {pos.shape}")
+            check_spacing(pos)
+            return pos
+        if name is None and self.info.get("start_mixture"):
+            return sample_start_positions(self.info["start_mixture"], n, seed=seed)
+        return formation(name or "grid", n, seed=seed)
+
+    @torch.no_grad()
+    def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool):
+        model, w = self.model, self.cfg.window
+        n, total = len(pos0), len(features)
+        music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+        if total < w:  # short music: decode one full window over the music played in a loop
+            music = music[torch.arange(w) % total]
+        frames = max(total, w)
+        starts = window_starts(frames, w)
+        weights = blend_weights(starts, w)
+        g = torch.Generator().manual_seed(int(seed))
+        eps_a = torch.randn(n, self.cfg.phase_channels, generator=g)
+        eps_s = torch.randn(n, self.cfg.phase_channels, generator=g)
+
+        rot6d = np.zeros((n, frames, skeleton.NUM_JOINTS * 6), np.float32)
+        height = np.zeros((n, frames), np.float32)
+        vel = np.zeros((n, frames, 2), np.float32)
+        root_xz = np.zeros((n, frames, 2), np.float32)
+        root_xz[:, 0] = pos0
+        rot_slice = model.layout.slices["rot6d"]
+        prev: tuple[PhaseParams, int] | None = None
+        bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
+        for wi, s in enumerate(starts):
+            prior, kv = model.prior_for(music[None, s:s + w])
+            prior = prior.index(0)  # (d,)
+            z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
+                            offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
+                            amp_log_std=prior.amp_log_std.expand(n, -1), shift_log_std=prior.shift_log_std.expand(n, -1))
+            prev = (z, s)
+            # positions at the window start are final (all earlier windows are blended in)
+            start_xz = root_xz[:, s]
+            colours = colour_graph(start_xz, self.cfg.neighbours)
+            win_xz = np.zeros((n, w, 2), np.float32)
+            t_idx = torch.arange(w)
+            for c in range(int(colours.max()) + 1):
+                members = np.flatnonzero(colours == c)
+                earlier = np.flatnonzero(colours < c)
+                for chunk in np.array_split(members, max(1, math.ceil(len(members) / batch))):
+                    zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
+                    local = model.decoder(periodic_curve(zc, w), kv)  # normalised (1, c, w, D)
+                    nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
+                    v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
+                    raw = model.motion_norm.denormalize(local)[0]
+                    wt = torch.from_numpy(weights[wi])[None, :, None]
+                    rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
+                    height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
+                    vel[chunk, s:s + w] += (v[0] * wt).numpy()
+                    win_xz[chunk] = integrate(torch.from_numpy(start_xz[chunk]), v[0], self.cfg.fps).numpy()
+            end = starts[wi + 1] if wi + 1 < len(starts) else frames
+            root_xz[:, s:end] = integrate(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]),
+                                          self.cfg.fps).numpy()
+            if end < frames:
+                root_xz[:, end] = root_xz[:, end - 1] + vel[:, end - 1] / self.cfg.fps
+            bar.update(1)
+        bar.close()
+        root_xz = resolve_collisions(root_xz[:, :total])
+        aa = skeleton.sixd_to_axis_angle(torch.from_numpy(rot6d[:, :total]).reshape(n, total, -1, 6))
+        root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
+        return aa.reshape(n, total, -1).numpy(), root.astype(np.float32)
+
+    def _shift(self, prior: PhaseParams, prev, s: int, eps_s: torch.Tensor, w: int) -> torch.Tensor:
+        """Phase shifts (n, d): the prior's sample for the first window, then continuity.
+
+        Window phase at global frame tau is F (tau - s) - S; the new S makes it equal the
+        previous window's phase at the middle of their overlap.
+        """
+        if prev is None:
+            return prior.shift + prior.shift_log_std.exp() * eps_s
+        z0, s0 = prev
+        mid = (s + s0 + w) / 2.0
+        return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
+
+    def _neighbours(self, start_xz, chunk, earlier, win_xz):
+        """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative
+        to its own window start, and their mask (c, k)."""
+        k, w = self.cfg.neighbours, self.cfg.window
+        nb = torch.zeros(len(chunk), k, w, 2)
+        ok = torch.zeros(len(chunk), k, dtype=torch.bool)
+        if len(earlier):
+            kk = min(k, len(earlier))
+            _, idx = cKDTree(start_xz[earlier]).query(start_xz[chunk], kk)
+            idx = earlier[np.asarray(idx).reshape(len(chunk), kk)]
+            rel = win_xz[idx] - start_xz[chunk][:, None, None, :]
+            nb[:, :kk] = torch.from_numpy(rel)
+            ok[:, :kk] = True
+        return nb, ok
+

@@ -1,0 +1,142 @@
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from troupe import audio, skeleton
+from troupe.choreography import Choreography
+from troupe.cli import main
+from troupe.config import preset
+from troupe.data import music_synth
+from troupe.errors import TroupeError
+from troupe.generate import DanceGenerator, blend_weights, colour_graph, resolve_collisions, window_starts
+from troupe.start_positions import formation
+from troupe.train import train
+
+TINY = preset("tiny")
+FAST = TINY.replace(model=dataclasses.replace(TINY.model, window=64, width=32, ff=64, phase_channels=16),
+                    optim=dataclasses.replace(TINY.optim, batch_size=4, max_steps=3, val_every=3))
+
+
+@pytest.fixture(scope="module")
+def checkpoint(small_dataset, tmp_path_factory):
+    return train(small_dataset, tmp_path_factory.mktemp("gen") / "run", FAST, progress=False).last_checkpoint
+
+
+@pytest.fixture(scope="module")
+def song(tmp_path_factory):
+    path = tmp_path_factory.mktemp("song") / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 12.0, seed=5), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def gen(checkpoint):
+    return DanceGenerator.from_checkpoint(checkpoint)
+
+
+def test_windows_cover_the_track_and_blend_to_one():
+    for total in (64, 65, 100, 333):
+        starts = window_starts(total, 64)
+        assert starts[0] == 0 and starts[-1] == total - 64
+        acc = np.zeros(total)
+        for s, w in zip(starts, blend_weights(starts, 64)):
+            acc[s:s + 64] += w
+        np.testing.assert_allclose(acc, 1.0, atol=1e-6)
+
+
+def test_colouring_separates_neighbours_with_few_colours():
+    for n in (1, 7, 300):
+        pos = formation("grid", n)
+        colours = colour_graph(pos, k=4)
+        if n > 1:
+            from scipy.spatial import cKDTree
+
+            _, idx = cKDTree(pos).query(pos, min(5, n))
+            assert all(colours[i] != colours[j] for i, row in enumerate(idx) for j in row[1:])
+        assert colours.max() + 1 <= 9  # bounded by degree + 1, not by n
+
+
+def test_collision_resolution_separates_crossing_dancers():
+    t = np.linspace(-2, 2, 60)
+    paths = np.stack([np.stack((t, np.zeros(60)), 1), np.stack((-t, np.zeros(60) + 0.05), 1)])
+    fixed = resolve_collisions(paths.astype(np.float32))
+    gap = np.linalg.norm(fixed[0] - fixed[1], axis=-1)
+    assert gap.min() > 0.6
+    assert np.abs(fixed - paths).max() < 1.0  # moved aside, not teleported
+
+
+@pytest.mark.parametrize("n", [1, 7, 64])
+def test_shapes_and_finite_values(gen, song, n):
+    dance = gen.generate(song, dancers=n, seed=0, duration=3.0)
+    t = 90
+    assert dance.smpl_poses.shape == (n, t, 72) and dance.root_trans.shape == (n, t, 3)
+    assert dance.joints.shape == (n, t, 24, 3)
+    assert np.isfinite(dance.smpl_poses).all() and np.isfinite(dance.joints).all()
+    if n > 1:
+        xz = dance.root_trans[..., [0, 2]]
+        d = np.linalg.norm(xz[:, None] - xz[None], axis=-1) + np.eye(n)[:, :, None] * 1e9
+        assert d.min() > 0.6  # no two pelvises inside each other
+
+
+def test_long_music_gives_one_continuous_dance(gen, song):
+    feats = audio.music_features(song)
+    dance = gen.generate(feats, dancers=3, seed=1)  # 12 s = many 64-frame windows
+    assert dance.num_frames == feats.num_frames
+    speed = np.linalg.norm(np.diff(dance.joints, axis=1), axis=-1).mean(-1)  # (n, t-1)
+    jumps = np.abs(np.diff(speed, axis=1))
+    starts = window_starts(feats.num_frames, 64)[1:]
+    boundary = np.concatenate([jumps[:, max(0, s - 2):s + 2].ravel() for s in starts])
+    assert boundary.max() <= jumps.max()
+    assert np.percentile(boundary, 90) <= np.percentile(jumps, 99)
+
+
+def test_same_seed_same_dance_other_seed_other_dance(gen, song):
+    a = gen.generate(song, dancers=2, seed=3, duration=2.0)
+    b = gen.generate(song, dancers=2, seed=3, duration=2.0)
+    c = gen.generate(song, dancers=2, seed=4, duration=2.0)
+    assert np.array_equal(a.smpl_poses, b.smpl_poses) and np.array_equal(a.root_trans, b.root_trans)
+    assert not np.allclose(a.smpl_poses, c.smpl_poses)
+
+
+def test_errors(gen, song):
+    with pytest.raises(TroupeError, match="longer than the music"):
+        gen.generate(song, dancers=2, duration=60.0)
+    with pytest.raises(TroupeError, match="dancers"):
+        gen.generate(song, dancers=0)
+    with pytest.raises(TroupeError, match="body width"):
+        gen.generate(song, dancers=2, start=np.array([[0.0, 0.0], [0.1, 0.0]]))
+
+
+def test_cli_generate_writes_a_choreography(checkpoint, song, tmp_path, capsys):
+    out = tmp_path / "dance.npz"
+    start = tmp_path / "start.json"
+    start.write_text(json.dumps([[-1.0, 0.0], [1.0, 0.0], [0.0, 1.5]]))
+    argv = ["generate", str(song), "--dancers", "3", "--checkpoint", str(checkpoint), "--seed", "2",
+            "--duration", "2", "--start", str(start), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    dance = Choreography.load(out)
+    assert dance.num_dancers == 3 and dance.num_frames == 60 and dance.meta["seed"] == 2
+    np.testing.assert_allclose(dance.root_trans[:, 0, [0, 2]], [[-1, 0], [1, 0], [0, 1.5]], atol=0.2)
+    assert dance.meta["music_sha256"] and dance.meta["troupe_version"]
+    np.testing.assert_allclose(skeleton.smpl_to_joints(dance.smpl_poses, dance.root_trans), dance.joints, atol=1e-5)
+    # the same command again refuses to overwrite; errors are one line, exit 2, nothing written
+    capsys.readouterr()
+    assert main(argv) == 2 and "--overwrite" in capsys.readouterr().err
+    for bad, expect in ((["--dancers", "2"], "lists 3 positions"), (["--checkpoint", str(song)], "checkpoint")):
+        other = tmp_path / "other.npz"
+        args = [a for a in argv if a != str(out)]
+        args[args.index("--out") + 1:args.index("--out") + 1] = [str(other)]
+        for i in range(0, len(bad), 2):
+            args[args.index(bad[i]) + 1] = bad[i + 1]
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert expect in err and len(err.strip().splitlines()) == 1
+        assert not other.exists()
+    silent = tmp_path / "silent.wav"
+    sf.write(silent, np.zeros(22050, np.float32), 22050)
+    args = [a if a != str(song) else str(silent) for a in argv]
+    args[args.index("--out") + 1] = str(tmp_path / "x.npz")
+    assert main(args) == 2 and "silent" in capsys.readouterr().err
