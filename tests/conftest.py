@@ -3,6 +3,7 @@
 import os
 
 import pytest
+import torch
 
 from troupe.data.synthetic import SynthConfig, write_dataset
 
@@ -19,6 +20,10 @@ def _private_feature_cache(tmp_path_factory):
         os.environ["TROUPE_CACHE"] = old
 
 
+# Two test workers share two cores: one torch thread each avoids oversubscription (small ops
+# ran 10-20x slower with two threads per worker).
+torch.set_num_threads(1)
+
 SMALL = SynthConfig(groups=5, seed=7, duration_s=10.0, min_dancers=2, max_dancers=6)
 
 
@@ -32,3 +37,17 @@ def small_config():
 def small_dataset(tmp_path_factory):
     """A 5-group, 10 s synthetic dataset in the AIOZ-GDance layout (read-only for tests)."""
     return write_dataset(tmp_path_factory.mktemp("data") / "synth", SMALL, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(small_dataset, tmp_path_factory):
+    """A few-step checkpoint of a very small model trained on ``small_dataset`` (for generation tests)."""
+    import dataclasses
+
+    from troupe.config import preset
+    from troupe.train import train
+
+    tiny = preset("tiny")
+    cfg = tiny.replace(model=dataclasses.replace(tiny.model, window=64, width=32, ff=64, phase_channels=16),
+                       optim=dataclasses.replace(tiny.optim, batch_size=4, max_steps=3, val_every=3))
+    return train(small_dataset, tmp_path_factory.mktemp("gen") / "run", cfg, progress=False).last_checkpoint

@@ -129,3 +129,16 @@ def test_formation_slots_are_spread_out():
 
 def test_every_style_has_a_vocabulary():
     assert set(music_synth.STYLES) <= set(choreo_synth.STYLE_SPECS)
+
+
+def test_kinematic_beats_fall_on_the_music_beats():
+    from troupe.metrics.beat import beat_align_gcd
+
+    on, off = [], []
+    for index in range(3):
+        _, track, _, joints = _group(index, duration_s=16.0)
+        beats = np.round(track.beat_times * 30).astype(int)
+        quarter = int(round(0.25 * 60.0 / track.tempo_bpm * 30))
+        on.append(np.mean(beat_align_gcd(joints, beats, 30)))
+        off.append(np.mean(beat_align_gcd(joints, beats + quarter, 30)))
+    assert np.mean(on) > 0.35 and np.mean(on) > np.mean(off) + 0.1, (on, off)

@@ -42,7 +42,10 @@ STEP_SIZE = 0.12  # lateral step amplitude (m); keeps dancers > 1.2 m apart
 
 @dataclass(frozen=True)
 class Component:
-    """One periodic joint motion: ``amp * sin(2 pi (phase / cycle - offset))`` about ``axis``.
+    """One periodic joint motion: ``amp * cos(2 pi (phase / cycle - offset))`` about ``axis``.
+
+    The cosine puts the motion's extremes, where joints slow down (the kinematic beats),
+    on beats and half beats, as a dancer hits the beat.
 
     ``amp`` is in degrees at full energy; ``cycle`` in beats; ``offset`` in cycles.
     ``side`` = +1 / -1 applies the component to the left / right joint of a pair with
@@ -197,7 +200,7 @@ def _moves_pose(moves: tuple[Component, ...], phase: np.ndarray, gain: np.ndarra
     """Summed joint angles (t, 24, 3) radians of ``moves`` at beat phases (t,) scaled by gain (t,)."""
     out = np.zeros((len(phase), skeleton.NUM_JOINTS, 3))
     for c in moves:
-        wave = np.sin(2 * np.pi * (phase / c.cycle - c.offset))
+        wave = np.cos(2 * np.pi * (phase / c.cycle - c.offset))  # extremes (speed minima) on the beat grid
         if c.rectify:
             wave = np.abs(wave)
         out[:, J[c.joint], c.axis] += np.deg2rad(c.amp) * gain * wave
@@ -272,7 +275,7 @@ def dance_for_track(track, num_dancers: int, seed: int, fps: int = FPS) -> Group
 
     # steps: a lateral sway of the root on a two-beat cycle, sized by energy
     phase0 = _beat_phase(t[None, :] + time_offset[:, None], track.beat_times, track.tempo_bpm)
-    step = STEP_SIZE * spec.step * np.sin(np.pi * phase0) * (0.4 + 0.6 * energy)[None, :]
+    step = STEP_SIZE * spec.step * np.cos(np.pi * phase0) * (0.4 + 0.6 * energy)[None, :]
 
     poses = torch.as_tensor(rot, dtype=torch.float32)
     with torch.no_grad():
