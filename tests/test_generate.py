@@ -1,4 +1,3 @@
-import dataclasses
 import json
 
 import numpy as np
@@ -8,21 +7,16 @@ import soundfile as sf
 from troupe import audio, skeleton
 from troupe.choreography import Choreography
 from troupe.cli import main
-from troupe.config import preset
 from troupe.data import music_synth
 from troupe.errors import TroupeError
 from troupe.generate import DanceGenerator, blend_weights, colour_graph, resolve_collisions, window_starts
 from troupe.start_positions import formation
-from troupe.train import train
 
-TINY = preset("tiny")
-FAST = TINY.replace(model=dataclasses.replace(TINY.model, window=64, width=32, ff=64, phase_channels=16),
-                    optim=dataclasses.replace(TINY.optim, batch_size=4, max_steps=3, val_every=3))
 
 
 @pytest.fixture(scope="module")
-def checkpoint(small_dataset, tmp_path_factory):
-    return train(small_dataset, tmp_path_factory.mktemp("gen") / "run", FAST, progress=False).last_checkpoint
+def checkpoint(tiny_checkpoint):
+    return tiny_checkpoint
 
 
 @pytest.fixture(scope="module")

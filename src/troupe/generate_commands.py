@@ -24,8 +24,37 @@ def cmd_generate(args: argparse.Namespace) -> None:
           f"({time.perf_counter() - t0:.1f} s)")
 
 
+def cmd_demo(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from troupe.data import music_synth
+    from troupe.errors import TroupeError
+    from troupe.fileio import check_output_path
+    from troupe.generate import DanceGenerator
+    from troupe.render import render_video
+
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    song, dance_path, video = out / "demo_song.wav", out / "demo.npz", out / "demo.mp4"
+    for path in (song, dance_path, video):
+        check_output_path(path, overwrite=args.overwrite)
+    t0 = time.perf_counter()
+    try:
+        track = music_synth.synthesize(args.style, args.duration, seed=args.seed)
+    except ValueError as exc:
+        raise TroupeError(str(exc)) from None
+    music_synth.write_wav(track, song)
+    print(f"built-in track: {track.style}, {track.tempo_bpm:.0f} BPM, {args.duration:g} s -> {song}")
+    gen = DanceGenerator.from_checkpoint(args.checkpoint)
+    dance = gen.generate(song, dancers=args.dancers, seed=args.seed, progress=not args.quiet)
+    dance.save(dance_path, overwrite=args.overwrite)
+    render_video(dance.joints, video, fps=dance.fps, music_path=song, progress=not args.quiet,
+                 overwrite=args.overwrite, title=f"troupe: {args.dancers} dancers, {track.style}")
+    print(f"wrote {video} and {dance_path} in {time.perf_counter() - t0:.0f} s")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``troupe generate``."""
+    """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
@@ -43,3 +72,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_generate)
+
+    from troupe.data.music_synth import STYLES
+
+    d = sub.add_parser("demo", help="built-in track -> generated group dance -> video with the music")
+    d.add_argument("--out-dir", default="out", help="folder for demo_song.wav, demo.npz, demo.mp4 (default out)")
+    d.add_argument("--dancers", type=positive_int, default=8, help="number of dancers (default 8)")
+    d.add_argument("--duration", type=seconds, default=20.0, help="seconds of music (default 20)")
+    d.add_argument("--style", default="house", choices=STYLES, help="style of the built-in track (default house)")
+    d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    d.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
+    d.add_argument("--overwrite", action="store_true", help="replace the demo's earlier outputs")
+    d.add_argument("--quiet", action="store_true", help="no progress bars")
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,27 @@
+"""The README's examples run as written, so they cannot rot."""
+
+import os
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _block_after(heading: str) -> str:
+    text = README.read_text()
+    part = text[text.index(heading):]
+    return re.search(r"```python\n(.*?)```", part, re.S).group(1)
+
+
+def test_python_generation_example_runs(tiny_checkpoint, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setitem(os.environ, "TROUPE_CHECKPOINT", str(tiny_checkpoint))
+    exec(compile(_block_after("### From Python"), "README.md", "exec"), {})
+    assert "(5, 300, 24, 3)" in capsys.readouterr().out
+    assert (tmp_path / "dance.npz").is_file() and (tmp_path / "song.wav").is_file()
+
+
+def test_readme_opens_with_the_two_commands():
+    lines = README.read_text().splitlines()
+    block = lines[lines.index("```bash") + 1:lines.index("```")]
+    assert [line.split()[0:2] for line in block] == [["make", "demo"], ["make", "test"]]
