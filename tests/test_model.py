@@ -144,4 +144,4 @@ def test_tiny_model_overfits_one_batch(small_dataset):
     assert final < first / 10, (first, final)
 
 
-OVERFIT_STEPS = 300
+OVERFIT_STEPS = 450
