@@ -23,7 +23,15 @@ demo: venv
 	$(BIN)/troupe render $(DEMO_DIR)/demo_data --split test --out $(DEMO_DIR)/demo.mp4 --overwrite
 	@echo "demo video: $(DEMO_DIR)/demo.mp4"
 
+# The browser tests need Debian's Chromium (playwright's own browser download cannot
+# work here) and the glTF tests the Khronos validator (npm, into the venv); both are
+# installed once, when missing. TROUPE_SKIP_BROWSER=1 skips Chromium and its tests.
+GLTF_VALIDATOR := gltf-validator@2.0.0-dev.3.10
 test: venv
+	@[ "$$TROUPE_SKIP_BROWSER" = 1 ] || [ -x /usr/bin/chromium ] || \
+		{ apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
+	@[ -d $(VENV)/node/node_modules/gltf-validator ] || ! command -v npm >/dev/null || \
+		npm install --prefix $(VENV)/node --no-audit --no-fund --silent $(GLTF_VALIDATOR)
 	$(BIN)/python -m pytest -q -n 2
 
 bench: venv

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 
 import imageio_ffmpeg
+import matplotlib
 import numpy as np
 import pytest
 import soundfile as sf
 
 from troupe import render, skeleton
 from troupe.errors import TroupeError
-from troupe.render import Camera, draw_order, fit_camera, project_points, render_video
+from troupe.cli import main
+from troupe.render import Camera, camera_path, draw_order, fit_camera, project_points, render_video
 
 W, H, T, FPS = 160, 96, 20, 30
 
@@ -84,9 +87,52 @@ def test_draw_order_is_far_to_near():
     assert draw_order(joints, cam).tolist() == [1, 0]
 
 
+def test_orbit_camera_circles_the_group_and_frames_it():
+    joints = group_motion(5, frames=90)
+    cams = camera_path(joints, "orbit", 320, 180, fps=30)  # a 3 s clip: 45 degrees at 15 degrees/s
+    assert len(cams) == 90
+    target = np.add(*render._bounds(joints)) / 2  # the centre of the padded bounds
+    heading = [math.degrees(math.atan2(*(c.eye - target)[[0, 2]])) for c in cams]  # 0 on the +z (front) side
+    assert heading[0] == pytest.approx(0.0, abs=1e-9)  # starts at the front view
+    assert np.diff(heading) == pytest.approx(np.full(89, 15.0 / 30), abs=1e-9)
+    heights = [c.eye[1] for c in cams]
+    assert np.ptp(heights) < 1e-9 and np.ptp([np.linalg.norm((c.eye - target)[[0, 2]]) for c in cams]) < 0.2
+    for cam, frame in zip(cams, joints.transpose(1, 0, 2, 3)):
+        uv = project_points(frame, cam)
+        assert (uv > 0).all() and (uv[..., 0] < 320).all() and (uv[..., 1] < 180).all()
+    # a clip over 24 s turns once over its length: half-way, the camera is behind the group
+    long = camera_path(group_motion(2, frames=50), "orbit", 320, 180, fps=1)
+    np.testing.assert_allclose(long[25].rotation, long[0].rotation @ render._yaw_matrix(math.pi).T, atol=1e-12)
+
+
+def test_near_dancer_covers_far_dancer_and_each_has_its_colour():
+    frame = group_motion(2, frames=1)[:, 0]
+    frame[1] = frame[0] + [0.0, 0.0, -2.0]  # dancer 1 right behind dancer 0
+    cam = fit_camera(frame, "front", W * 2, H * 2)
+    scene = render._Scene(cam, frame[:, None], None)
+    image = np.asarray(scene.render(frame, cam))[..., :3].astype(int)
+    chest = np.round(project_points(frame[0, skeleton.JOINT_INDEX["spine3"]], cam)).astype(int)
+    colour0 = np.round(255 * np.array(matplotlib.colormaps[render.PALETTE].colors[0])).astype(int)
+    assert np.abs(image[chest[1], chest[0]] - colour0).max() < 40  # the near dancer's colour, not the far one's
+    frame[1, :, 0] += 3.0  # side by side: both colours on screen
+    scene = render._Scene(cam, frame[:, None], None)
+    image = np.asarray(scene.render(frame, fit_camera(frame, "front", W * 2, H * 2)))[..., :3].astype(int)
+    red, blue = image[..., 0], image[..., 2]
+    assert ((blue - red) > 80).sum() > 20 and ((red - blue) > 80).sum() > 20  # tab10's blue and (faded) orange
+
+
+def test_cli_render_orbit_of_a_dataset_group(tmp_path, small_dataset, capsys):
+    out = tmp_path / "orbit.mp4"
+    code = main(["render", str(small_dataset), "--split", "train", "--camera", "orbit", "--duration", "0.5",
+                 "--width", str(W), "--height", str(H), "--title", "orbit", "--quiet", "--out", str(out)])
+    assert code == 0 and "music" in capsys.readouterr().out
+    meta, frames = decode(out)
+    assert len(frames) == 15 and "Audio: aac" in ffmpeg_info(out)
+
+
 def test_unknown_camera(tmp_path):
     with pytest.raises(TroupeError, match="unknown camera"):
-        render_video(group_motion(), tmp_path / "x.mp4", camera="orbit", progress=False)
+        render_video(group_motion(), tmp_path / "x.mp4", camera="fisheye", progress=False)
     assert not list(tmp_path.iterdir())
 
 

@@ -16,8 +16,8 @@ from troupe import __version__
 from troupe.errors import TroupeError
 
 #: Modules that add subcommands: each has ``register(subparsers)``.
-COMMAND_MODULES: tuple[str, ...] = ("troupe.data.commands", "troupe.train_commands", "troupe.evaluate",
-                                     "troupe.output_commands")
+COMMAND_MODULES: tuple[str, ...] = ("troupe.generate_commands", "troupe.data.commands", "troupe.train_commands",
+                                     "troupe.evaluate", "troupe.output_commands")
 
 
 def positive_int(text: str) -> int:

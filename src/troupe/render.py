@@ -2,18 +2,30 @@
 
 One Agg figure is built once; per frame only the artists' data change, and the raw
 RGBA buffer is piped into ffmpeg (imageio-ffmpeg's bundled binary). A pinhole camera
-of our own projects the 3D scene. Dancers are drawn in painter's order (farthest
-first) as thick round-capped limbs with a head disc, over a floor grid, each with a
-soft shadow on the floor under the pelvis.
+of our own projects the 3D scene. The per-frame cost does not grow with artists:
+all dancers' limbs and heads are ONE artist, a batch of affine copies of a unit
+segment drawn by one ``draw_path_collection`` call (per dancer, farthest dancer
+first: its outlines, then its coloured limbs, each back to front; a head is a
+round-capped segment of near-zero length), and all shadows another (copies of the
+unit circle). With 100 dancers a frame takes about 35 ms instead of about 195 ms
+with artists per dancer (see ``benchmarks/render.py``).
+
+Depth cues: limb width follows perspective, farther dancers fade towards the sky
+colour, soft shadows on the floor under each pelvis, a floor grid.
 
 World: metres, y up, floor y = 0 (see :mod:`troupe.constants`). Image: pixels,
 origin at the top-left corner, x right, y down.
 
-Cameras are fixed for the whole clip and frame all dancers over all frames:
-  * ``"front"``: stands on the +z side looking along -z (SMPL's rest pose faces +z,
+Cameras frame all dancers over all frames:
+  * ``"front"``: fixed, on the +z side looking along -z (SMPL's rest pose faces +z,
     so dancers are seen from the front), raised and pitched 18 degrees down.
-  * ``"top"``: looks straight down (-y); image up is -z, so the front (+z) of the
-    group is at the bottom of the image.
+  * ``"top"``: fixed, looks straight down (-y); image up is -z, so the front (+z) of
+    the group is at the bottom of the image.
+  * ``"orbit"``: starts at the front view and circles the group (counter-clockwise
+    seen from above) once over the clip, but never faster than
+    :data:`ORBIT_MAX_DEG_PER_S`, so clips shorter than 24 s turn less than once. It
+    frames the vertical cylinder around the group, so the framing is the same from
+    every side.
 """
 
 from __future__ import annotations
@@ -28,9 +40,12 @@ from pathlib import Path
 import imageio_ffmpeg
 import matplotlib
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
+from matplotlib.path import Path as MplPath
+from matplotlib.transforms import IdentityTransform
 from tqdm import tqdm
 
 from troupe.errors import TroupeError
@@ -38,26 +53,32 @@ from troupe.fileio import atomic_path
 from troupe.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
 _PITCH = math.radians(18.0)
-#: Camera presets: name -> (viewing direction, world up hint), world 3-vectors.
+#: Fixed camera presets: name -> (viewing direction, world up hint), world 3-vectors.
 CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "front": ((0.0, -math.sin(_PITCH), -math.cos(_PITCH)), (0.0, 1.0, 0.0)),
     "top": ((0.0, -1.0, 0.0), (0.0, 0.0, -1.0)),
 }
+#: Every camera name :func:`render_video` accepts.
+CAMERA_NAMES: tuple[str, ...] = (*CAMERAS, "orbit")
+#: Fastest turn of the orbit camera, degrees per second (one circle per 24 s).
+ORBIT_MAX_DEG_PER_S = 15.0
+_ORBIT_SIDES = 48  # samples of the circle the orbit camera frames
+
 _NOMINAL_FOV = math.radians(40.0)  # vertical field of view that sets the camera distance
 _FILL = 0.92  # fraction of the image the framed group fills in its limiting direction
 _NEAR = 0.05  # metres, near clipping plane
 _BODY_PAD = 0.45  # metres around the joints' bounds: limb radius, head disc, shadow
 
-_HEAD_RADIUS = 0.11  # metres
-_SHADOW_RADII = (0.18, 0.24, 0.30, 0.36, 0.42)  # metres; stacked translucent discs give a soft edge
-_SHADOW_ALPHA = 0.07
-_SHADOW_SIDES = 32
+HEAD_RADIUS = 0.11  # metres, drawn around the head joint pushed 60% further along the neck-head bone
+_SHADOW_RADII = (0.18, 0.26, 0.34, 0.42)  # metres; stacked translucent discs give a soft edge
+_SHADOW_ALPHA = 0.08
 _MIN_LIMB_PX = 2.0  # thinnest limb drawn, pixels
+_FOG = 0.45  # how far the farthest dancer fades towards the sky colour (0 none, 1 all)
 _DPI = 100  # figure dpi; 1 point = _DPI / 72 pixels
 _PT_PER_PX = 72.0 / _DPI
 
 _SKY, _FLOOR, _GRID, _OUTLINE, _TEXT = "#f3f0e9", "#dedad1", "#bdb8ad", "#26262b", "#33333a"
-_COLORMAP = "tab10"
+PALETTE = "tab10"  #: matplotlib colormap of the dancers' colours (the viewer and glTF use it too)
 
 # Limb radius (metres) by the child joint's name with side prefix and digits removed.
 _RADIUS_BY_PART = {
@@ -65,10 +86,10 @@ _RADIUS_BY_PART = {
     "collar": 0.06, "head": 0.05, "shoulder": 0.055, "elbow": 0.045, "wrist": 0.04, "hand": 0.035,
 }
 _BONE_INDEX = np.array(BONES)  # (B, 2) parent, child
-_BONE_RADII = np.array(
+BONE_RADII = np.array(
     [_RADIUS_BY_PART[JOINT_NAMES[c].removeprefix("l_").removeprefix("r_").rstrip("123")] for _, c in BONES]
 )  # (B,) metres
-_BONE_SIDE = np.array([{"l_": 1, "r_": -1}.get(JOINT_NAMES[c][:2], 0) for _, c in BONES])  # (B,) +1 left
+BONE_SIDES = np.array([{"l_": 1, "r_": -1}.get(JOINT_NAMES[c][:2], 0) for _, c in BONES])  # (B,) +1 left
 
 
 # ----------------------------------------------------------------------------- camera
@@ -113,24 +134,13 @@ def _look_rotation(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.stack((right, np.cross(f, right), f))
 
 
-def fit_camera(joints: np.ndarray, camera: str = "front", width: int = 960, height: int = 540) -> Camera:
-    """The fixed camera of preset ``camera`` that frames all of ``joints`` (..., 3) metres.
+def _frame_points(points: np.ndarray, target: np.ndarray, rot: np.ndarray, width: int, height: int) -> Camera:
+    """The camera with rotation ``rot`` that frames ``points`` (K, 3) around ``target`` (3,).
 
-    The joints' bounds over all frames, padded by ``_BODY_PAD`` and extended down to
-    the floor, are viewed from the preset direction at the distance where they fit a
-    40 degree vertical field of view; focal length and principal point are then set so
-    the projected bounds are centred and fill ``_FILL`` of the image.
-    """
-    if camera not in CAMERAS:
-        raise TroupeError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERAS)}")
-    forward, up = CAMERAS[camera]
-    rot = _look_rotation(np.array(forward), np.array(up))
-    pts = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
-    lo, hi = pts.min(0) - _BODY_PAD, pts.max(0) + _BODY_PAD
-    lo[1] = min(pts[:, 1].min(), 0.0)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    target = (lo + hi) / 2
-    q = (corners - target) @ rot.T
+    The points are viewed at the distance where they fit a 40 degree vertical field
+    of view; focal length and principal point are then set so their projection is
+    centred and fills ``_FILL`` of the image."""
+    q = (points - target) @ rot.T
     tan_v = math.tan(_NOMINAL_FOV / 2)
     tan_h = tan_v * width / height
     dist = max(
@@ -139,13 +149,73 @@ def fit_camera(joints: np.ndarray, camera: str = "front", width: int = 960, heig
         float(10 * _NEAR - q[:, 2].min()),
     )
     eye = target - dist * rot[2]
-    cam = (corners - eye) @ rot.T
+    cam = (points - eye) @ rot.T
     uv = cam[:, :2] / cam[:, 2:3]
     lo_uv, hi_uv = uv.min(0), uv.max(0)
     span = np.maximum(hi_uv - lo_uv, 1e-9)
     focal = _FILL * min(width / span[0], height / span[1])
     mid = (lo_uv + hi_uv) / 2
     return Camera(rot, eye, float(focal), (width / 2 - focal * mid[0], height / 2 - focal * mid[1]), (width, height))
+
+
+def _bounds(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Padded bounds (lo, hi) (3,) of all joints (..., 3), extended down to the floor."""
+    pts = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
+    lo, hi = pts.min(0) - _BODY_PAD, pts.max(0) + _BODY_PAD
+    lo[1] = min(pts[:, 1].min(), 0.0)
+    return lo, hi
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    """Rotation (3, 3) about the world's vertical (y) axis by ``yaw`` radians."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def fit_camera(joints: np.ndarray, camera: str = "front", width: int = 960, height: int = 540,
+               yaw: float = 0.0) -> Camera:
+    """The camera of preset ``camera`` that frames all of ``joints`` (..., 3) metres.
+
+    Fixed presets frame the joints' padded bounds over all frames. ``"orbit"`` frames
+    the vertical cylinder around them from the front view turned by ``yaw`` radians
+    about the group's vertical axis (counter-clockwise seen from above); ``yaw`` is
+    ignored by the fixed presets.
+    """
+    if camera not in CAMERA_NAMES:
+        raise TroupeError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERA_NAMES)}")
+    lo, hi = _bounds(joints)
+    if camera in CAMERAS:
+        forward, up = CAMERAS[camera]
+        rot = _look_rotation(np.array(forward), np.array(up))
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        return _frame_points(corners, (lo + hi) / 2, rot, width, height)
+    pts = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
+    target = (lo + hi) / 2
+    radius = float(np.linalg.norm(pts[:, [0, 2]] - target[[0, 2]], axis=1).max()) + _BODY_PAD
+    angles = np.linspace(0, 2 * np.pi, _ORBIT_SIDES, endpoint=False)
+    ring = np.stack((radius * np.cos(angles), np.zeros_like(angles), radius * np.sin(angles)), -1)
+    cylinder = np.concatenate([ring + [target[0], y, target[2]] for y in (lo[1], hi[1])])
+    base = _frame_points(cylinder, target, _look_rotation(np.array(CAMERAS["front"][0]), np.array([0, 1.0, 0])),
+                         width, height)
+    turn = _yaw_matrix(yaw)
+    return Camera(base.rotation @ turn.T, target + turn @ (base.eye - target), base.focal, base.center, base.size)
+
+
+def camera_path(joints: np.ndarray, camera: str, width: int, height: int, fps: int) -> list[Camera]:
+    """One camera per frame of ``joints`` (N, T, 24, 3) metres (the same object for a fixed preset)."""
+    num_frames = joints.shape[1]
+    if camera != "orbit":
+        return [fit_camera(joints, camera, width, height)] * num_frames
+    duration = num_frames / fps
+    rate = min(2 * math.pi / duration, math.radians(ORBIT_MAX_DEG_PER_S))  # radians per second
+    base = fit_camera(joints, "orbit", width, height)
+    target = (np.add(*_bounds(joints))) / 2
+    out = []
+    for t in range(num_frames):
+        turn = _yaw_matrix(rate * t / fps)
+        out.append(Camera(base.rotation @ turn.T, target + turn @ (base.eye - target), base.focal, base.center,
+                          base.size))
+    return out
 
 
 def draw_order(frame: np.ndarray, camera: Camera) -> np.ndarray:
@@ -155,10 +225,21 @@ def draw_order(frame: np.ndarray, camera: Camera) -> np.ndarray:
     return np.argsort(-depth, kind="stable")
 
 
+def _clip_segments(cam: np.ndarray) -> np.ndarray:
+    """Clip segments (M, 2, 3) in camera coordinates to their parts in front of the
+    near plane -> (M', 2, 3), M' <= M."""
+    cam = cam[(cam[:, :, 2] >= _NEAR).any(1)]
+    a, b = cam[:, 0], cam[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cut = a + (b - a) * ((_NEAR - a[:, 2]) / (b[:, 2] - a[:, 2]))[:, None]
+    a_out = np.where((a[:, 2] < _NEAR)[:, None], cut, a)
+    b_out = np.where((b[:, 2] < _NEAR)[:, None], cut, b)
+    return np.stack((a_out, b_out), axis=1)
+
+
 def _clip_near(cam: np.ndarray) -> np.ndarray:
     """Clip a closed polygon (K, 3) in camera coordinates to the part in front of the
-    near plane (Sutherland-Hodgman) -> (K', 3), possibly empty. A 2-point polygon
-    clips as a segment."""
+    near plane (Sutherland-Hodgman) -> (K', 3), possibly empty."""
     out = []
     for a, b in zip(cam, np.roll(cam, -1, axis=0)):
         a_in, b_in = a[2] >= _NEAR, b[2] >= _NEAR
@@ -173,51 +254,110 @@ def _clip_near(cam: np.ndarray) -> np.ndarray:
 def _dancer_colors(n: int) -> np.ndarray:
     """Per-bone RGBA colours (n, B, 4): a qualitative colour per dancer (cycling), its
     left limbs lighter and right limbs darker."""
-    palette = np.array(matplotlib.colormaps[_COLORMAP].colors)[:, :3]
+    palette = np.array(matplotlib.colormaps[PALETTE].colors)[:, :3]
     base = palette[np.arange(n) % len(palette)][:, None, :]  # (n, 1, 3)
-    side = _BONE_SIDE[None, :, None]
+    side = BONE_SIDES[None, :, None]
     rgb = np.where(side > 0, base + (1 - base) * 0.3, np.where(side < 0, base * 0.75, base))
     return np.concatenate((rgb, np.ones((n, len(BONES), 1))), axis=-1)
 
 
+class _PathBatch(Artist):
+    """Many copies of one path, each under its own affine map, in one renderer call.
+
+    ``LineCollection.set_segments`` builds a Python ``Path`` object per segment, which
+    dominated the frame time with 100 dancers; here a frame is a few arrays handed to
+    the renderer's public ``draw_path_collection`` (C++ in Agg). Items are drawn in
+    order. Coordinates are image pixels (origin top-left, y down)."""
+
+    def __init__(self, path: MplPath, height: int, zorder: float, capstyle: str = "round"):
+        super().__init__()
+        self.set_zorder(zorder)
+        self.path, self.height, self.capstyle = path, height, capstyle
+        self.affines = np.zeros((0, 3, 3))
+        self.face = self.edge = np.zeros((0, 4))
+        self.widths = np.zeros(0)
+
+    def set_items(self, affines: np.ndarray, face: np.ndarray, edge: np.ndarray, widths_px: np.ndarray) -> None:
+        """``affines`` (M, 2, 3) image-pixel maps of the path; ``face``, ``edge`` RGBA
+        (M, 4) or (0, 4) for none; ``widths_px`` (M,) stroke widths in pixels."""
+        m = len(affines)
+        full = np.zeros((m, 3, 3))
+        full[:, :2] = affines
+        full[:, 1] *= -1  # image y down -> display y up
+        full[:, 1, 2] += self.height
+        full[:, 2, 2] = 1.0
+        self.affines, self.face, self.edge = full, face, edge
+        self.widths = np.asarray(widths_px, dtype=np.float64) * _PT_PER_PX
+        self.stale = True
+
+    def draw(self, renderer) -> None:
+        if not len(self.affines):
+            return
+        gc = renderer.new_gc()
+        gc.set_capstyle(self.capstyle)
+        gc.set_joinstyle("round")
+        identity = IdentityTransform()
+        # one offset per item: Agg draws max(paths, offsets) items, cycling the transforms
+        offsets = np.zeros((len(self.affines), 2))
+        widths = self.widths if len(self.edge) else [0.0]
+        renderer.draw_path_collection(gc, identity, [self.path], self.affines, offsets, identity, self.face,
+                                      self.edge, widths, [(0, None)], [True], [None], "screen")
+        gc.restore()
+
+
+_UNIT_SEGMENT = MplPath(np.array([[0.0, 0.0], [1.0, 0.0]]))
+_UNIT_CIRCLE = MplPath.unit_circle()
+
+
+def _segment_affines(segs: np.ndarray) -> np.ndarray:
+    """Segments (M, 2, 2) pixels -> affine maps (M, 2, 3) of the unit segment [(0, 0), (1, 0)] onto them."""
+    start, delta = segs[:, 0], segs[:, 1] - segs[:, 0]
+    out = np.empty((len(segs), 2, 3))
+    out[:, :, 0] = delta
+    out[:, :, 1] = delta[:, ::-1] * [-1.0, 1.0]  # the perpendicular; irrelevant for a segment but keeps it invertible
+    out[:, :, 2] = start
+    return out
+
+
 class _Scene:
-    """The one Agg figure: static floor, grid and title, plus one slot of artists per
-    dancer. Slot k draws the k-th farthest dancer of the current frame."""
+    """The one Agg figure: floor, grid, shadows, all bodies as one batch, title."""
 
     def __init__(self, camera: Camera, joints: np.ndarray, title: str | None):
-        """``joints`` (N, T, 24, 3) metres sets the floor's extent and the dancer count."""
-        self.camera = camera
+        """``camera`` is the first frame's; ``joints`` (N, T, 24, 3) metres sets the
+        floor's extent, the dancer count and the depth range of the fog."""
         width, height = camera.size
-        self.colors = _dancer_colors(joints.shape[0])
+        colors = _dancer_colors(joints.shape[0])
+        # items drawn per dancer: its B bones, then the head (in the dancer's centre colour)
+        centre = int(np.flatnonzero(BONE_SIDES == 0)[0])
+        self.fill_rgb = np.concatenate((colors[:, :, :3], colors[:, centre : centre + 1, :3]), axis=1)  # (N, I, 3)
+        self.sky_rgb = np.array(matplotlib.colors.to_rgb(_SKY))
+        self.outline_rgb = np.array(matplotlib.colors.to_rgb(_OUTLINE))
         self.outline_px = max(1.0, 1.5 * height / 540)
+        lo, hi = _bounds(joints)
+        self.corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         self.fig = Figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI, facecolor=_SKY)
         self.canvas = FigureCanvasAgg(self.fig)
         ax = self.fig.add_axes((0, 0, 1, 1))
         ax.set_xlim(0, width)
         ax.set_ylim(height, 0)
         ax.set_axis_off()
-        self._add_floor(ax, joints)
-        self.shadows = PolyCollection([], facecolors=(0, 0, 0, _SHADOW_ALPHA), edgecolors="none", zorder=2)
-        ax.add_collection(self.shadows)
-        self.slots = []
-        for k in range(joints.shape[0]):
-            lines = dict(capstyle="round", joinstyle="round")
-            outline = LineCollection([], colors=_OUTLINE, zorder=10 + 3 * k, **lines)
-            fill = LineCollection([], zorder=11 + 3 * k, **lines)
-            head = ax.scatter([], [], marker="o", edgecolors=_OUTLINE, zorder=12 + 3 * k,
-                              linewidths=self.outline_px * _PT_PER_PX)
-            ax.add_collection(outline)
-            ax.add_collection(fill)
-            self.slots.append((outline, fill, head))
+        self.floor = PolyCollection([], facecolors=_FLOOR, edgecolors="none", zorder=0)
+        self.grid = _PathBatch(_UNIT_SEGMENT, height, zorder=1, capstyle="butt")
+        self.grid_px = max(1.0, height / 540)
+        self.shadows = _PathBatch(_UNIT_CIRCLE, height, zorder=2)
+        self.bodies = _PathBatch(_UNIT_SEGMENT, height, zorder=10)
+        ax.add_collection(self.floor)
+        ax.add_artist(self.grid)
+        ax.add_artist(self.shadows)
+        ax.add_artist(self.bodies)
+        self._floor_world(joints)
+        self._floor_camera: Camera | None = None
         if title:
             self.fig.text(0.015, 0.975, title, ha="left", va="top", color=_TEXT, fontsize=14 * height / 540)
-        circle = np.linspace(0, 2 * np.pi, _SHADOW_SIDES, endpoint=False)
-        unit = np.stack((np.cos(circle), np.zeros_like(circle), np.sin(circle)), axis=-1)  # (K, 3)
-        self.shadow_offsets = np.array(_SHADOW_RADII)[:, None, None] * unit  # (R, K, 3) metres
 
-    def _add_floor(self, ax, joints: np.ndarray) -> None:
+    def _floor_world(self, joints: np.ndarray) -> None:
         """A floor square well beyond the dancers' reach, with a grid every 0.5 m
-        (groups under 3 m across) or 1 m."""
+        (groups under 3 m across) or 1 m, in world coordinates."""
         xz = joints[..., [0, 2]].reshape(-1, 2)
         lo, hi = xz.min(0), xz.max(0)
         extent = float((hi - lo).max())
@@ -227,47 +367,81 @@ class _Scene:
         ticks = np.arange(-half, half + spacing / 2, spacing)
         segs = [((cx + t, 0, cz - half), (cx + t, 0, cz + half)) for t in ticks]
         segs += [((cx - half, 0, cz + t), (cx + half, 0, cz + t)) for t in ticks]
-        quad = np.array([(cx - half, 0, cz - half), (cx + half, 0, cz - half),
-                         (cx + half, 0, cz + half), (cx - half, 0, cz + half)])
-        cam = self.camera
-        floor = [cam.to_pixels(p) for p in [_clip_near(cam.to_camera(quad))] if len(p)]
-        grid = [cam.to_pixels(p) for p in (_clip_near(cam.to_camera(np.array(s))) for s in segs) if len(p)]
-        ax.add_collection(PolyCollection(floor, facecolors=_FLOOR, edgecolors="none", zorder=0))
-        ax.add_collection(LineCollection(grid, colors=_GRID, linewidths=max(1.0, cam.size[1] / 540) * _PT_PER_PX,
-                                         zorder=1))
+        self.grid_world = np.array(segs, dtype=np.float64)  # (M, 2, 3)
+        self.quad_world = np.array([(cx - half, 0, cz - half), (cx + half, 0, cz - half),
+                                    (cx + half, 0, cz + half), (cx - half, 0, cz + half)])
 
-    def render(self, frame: np.ndarray) -> memoryview:
-        """Draw one frame (N, 24, 3) metres -> the figure's RGBA buffer (height, width, 4) uint8."""
-        cam = self.camera
+    def _set_floor(self, cam: Camera) -> None:
+        """Project the floor and grid for ``cam``, clipped at the near plane."""
+        floor = [cam.to_pixels(p) for p in [_clip_near(cam.to_camera(self.quad_world))] if len(p)]
+        grid = cam.to_pixels(_clip_segments(cam.to_camera(self.grid_world)))  # (M', 2, 2)
+        self.floor.set_verts(floor)
+        rgba = np.tile(matplotlib.colors.to_rgba(_GRID), (len(grid), 1))
+        self.grid.set_items(_segment_affines(grid), np.zeros((0, 4)), rgba, np.full(len(grid), self.grid_px))
+        self._floor_camera = cam
+
+    def _set_shadows(self, pelvis: np.ndarray, cam: Camera) -> None:
+        """Soft shadows under the pelvises (N, 3) metres: per dancer, stacked translucent
+        floor discs, each drawn as the ellipse of the projection's local linear map."""
+        centre = pelvis * np.array([1.0, 0.0, 1.0])  # (N, 3) on the floor
+        radii = np.array(_SHADOW_RADII)[None, :, None]  # (1, R, 1)
+        ex, ez = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+        c_cam = cam.to_camera(centre)
+        reach = cam.to_camera(np.stack((centre + ex * _SHADOW_RADII[-1], centre - ex * _SHADOW_RADII[-1],
+                                        centre + ez * _SHADOW_RADII[-1], centre - ez * _SHADOW_RADII[-1]), 1))
+        visible = (reach[..., 2] > _NEAR).all(-1)  # (N,) the whole largest disc is in front of the camera
+        c_cam, reach = c_cam[visible], reach[visible]
+        uv = cam.to_pixels(reach)  # (n, 4, 2)
+        a = (uv[:, 0] - uv[:, 1]) / (2 * _SHADOW_RADII[-1])  # (n, 2) pixels per metre along x
+        b = (uv[:, 2] - uv[:, 3]) / (2 * _SHADOW_RADII[-1])  # along z
+        affines = np.empty((len(uv), len(_SHADOW_RADII), 2, 3))
+        affines[..., 0] = a[:, None] * radii
+        affines[..., 1] = b[:, None] * radii
+        affines[..., 2] = cam.to_pixels(c_cam)[:, None]
+        face = np.tile([0.0, 0.0, 0.0, _SHADOW_ALPHA], (affines.shape[0] * affines.shape[1], 1))
+        self.shadows.set_items(affines.reshape(-1, 2, 3), face, np.zeros((0, 4)), np.zeros(0))
+
+    def render(self, frame: np.ndarray, cam: Camera) -> memoryview:
+        """Draw one frame (N, 24, 3) metres seen by ``cam`` -> the figure's RGBA buffer
+        (height, width, 4) uint8."""
+        if cam is not self._floor_camera:
+            self._set_floor(cam)
         pts = cam.to_camera(frame)  # (N, 24, 3)
         uv = cam.to_pixels(pts)  # (N, 24, 2)
-        segs = uv[:, _BONE_INDEX]  # (N, B, 2, 2)
-        bone_depth = np.maximum(pts[:, _BONE_INDEX, 2].mean(-1), _NEAR)  # (N, B)
-        limb_px = np.maximum(2 * _BONE_RADII * cam.focal / bone_depth, _MIN_LIMB_PX)  # (N, B)
         neck, head = frame[:, JOINT_INDEX["neck"]], frame[:, JOINT_INDEX["head"]]
         head_cam = cam.to_camera(head + 0.6 * (head - neck))  # (N, 3), the skull's centre
-        head_uv = cam.to_pixels(head_cam)
-        head_px = 2 * _HEAD_RADIUS * cam.focal / np.maximum(head_cam[:, 2], _NEAR)  # (N,) diameter
-        for (outline, fill, head_art), d in zip(self.slots, draw_order(frame, cam)):
-            back_to_front = np.argsort(-bone_depth[d])
-            widths = limb_px[d, back_to_front]
-            outline.set_segments(segs[d, back_to_front])
-            outline.set_linewidths((widths + 2 * self.outline_px) * _PT_PER_PX)
-            fill.set_segments(segs[d, back_to_front])
-            fill.set_linewidths(widths * _PT_PER_PX)
-            fill.set_color(self.colors[d, back_to_front])
-            head_art.set_offsets(head_uv[d : d + 1])
-            head_art.set_sizes([(head_px[d] * _PT_PER_PX) ** 2])
-            head_art.set_facecolor(self.colors[d, 0])
-        floor_pelvis = frame[:, JOINT_INDEX["pelvis"]] * np.array([1.0, 0.0, 1.0])  # (N, 3)
-        discs = floor_pelvis[:, None, None, :] + self.shadow_offsets  # (N, R, K, 3)
-        self.shadows.set_verts(project_points(discs, cam).reshape(-1, _SHADOW_SIDES, 2))
+        head_uv = cam.to_pixels(head_cam)  # (N, 2)
+        head_seg = head_uv[:, None, :] + np.array([[-0.01, 0.0], [0.01, 0.0]])  # (N, 2, 2): a dot
+        segs = np.concatenate((uv[:, _BONE_INDEX], head_seg[:, None]), axis=1)  # (N, I, 2, 2), I = B + 1
+        depth = np.maximum(np.concatenate((pts[:, _BONE_INDEX, 2].mean(-1), head_cam[:, 2:]), axis=1), _NEAR)
+        radii = np.append(BONE_RADII, HEAD_RADIUS)  # (I,)
+        width = np.maximum(2 * radii * cam.focal / depth, _MIN_LIMB_PX)  # (N, I) pixels
+
+        items = np.argsort(-depth, axis=1, kind="stable")  # (N, I) back to front within a dancer
+        dancers = draw_order(frame, cam)  # (N,) farthest first
+        segs = np.take_along_axis(segs, items[..., None, None], axis=1)[dancers]
+        width = np.take_along_axis(width, items, axis=1)[dancers]
+        fill = np.take_along_axis(self.fill_rgb, items[..., None], axis=1)[dancers]  # (N, I, 3)
+
+        corner_depth = cam.to_camera(self.corners)[:, 2]
+        near, far = max(corner_depth.min(), _NEAR), corner_depth.max()
+        pelvis_depth = pts[dancers, JOINT_INDEX["pelvis"], 2]
+        fog = _FOG * np.clip((pelvis_depth - near) / max(far - near, 1e-6), 0, 1)[:, None, None]  # (N, 1, 1)
+        fill = fill + (self.sky_rgb - fill) * fog
+        outline = np.broadcast_to(self.outline_rgb + (self.sky_rgb - self.outline_rgb) * fog, fill.shape)
+        # per dancer: outlines then fills -> (N, 2, I, ...) flattened in drawing order
+        all_segs = np.stack((segs, segs), axis=1).reshape(-1, 2, 2)
+        all_width = np.stack((width + 2 * self.outline_px, width), axis=1).reshape(-1)
+        all_rgb = np.stack((outline, fill), axis=1).reshape(-1, 3)
+        rgba = np.concatenate((all_rgb, np.ones((len(all_rgb), 1))), axis=1)
+        self.bodies.set_items(_segment_affines(all_segs), np.zeros((0, 4)), rgba, all_width)
+        self._set_shadows(frame[:, JOINT_INDEX["pelvis"]], cam)
         self.canvas.draw()
         return self.canvas.buffer_rgba()
 
 
 # ----------------------------------------------------------------------------- ffmpeg
-def _last_line(text: str) -> str:
+def last_line(text: str) -> str:
     """The last non-empty line of ``text`` (ffmpeg's final complaint), or a fallback."""
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     return lines[-1] if lines else "no message"
@@ -279,17 +453,19 @@ def _probe(path: Path) -> str:
     return subprocess.run(cmd, capture_output=True, text=True, errors="replace").stderr
 
 
-def _encode(scene: _Scene, joints: np.ndarray, path: Path, fps: int, progress: bool) -> None:
-    """Render every frame of ``joints`` (N, T, 24, 3) and encode H.264 yuv420p to ``path``."""
+def _encode(scene: _Scene, joints: np.ndarray, cameras: list[Camera], path: Path, fps: int,
+            progress: bool) -> None:
+    """Render every frame of ``joints`` (N, T, 24, 3) seen by ``cameras`` (T) and encode
+    H.264 yuv420p to ``path``."""
     writer = imageio_ffmpeg.write_frames(
-        str(path), scene.camera.size, pix_fmt_in="rgba", pix_fmt_out="yuv420p", fps=fps,
+        str(path), cameras[0].size, pix_fmt_in="rgba", pix_fmt_out="yuv420p", fps=fps,
         codec="libx264", quality=None, macro_block_size=2, ffmpeg_log_level="error",
         output_params=["-preset", "veryfast", "-crf", "20", "-movflags", "+faststart"],
     )
     try:
         writer.send(None)
         for t in tqdm(range(joints.shape[1]), desc="render", unit="frame", disable=not progress):
-            writer.send(scene.render(joints[:, t]))
+            writer.send(scene.render(joints[:, t].astype(np.float64), cameras[t]))
     except OSError as err:
         raise TroupeError(f"ffmpeg failed while encoding {path.name}: {str(err).splitlines()[0]}") from None
     finally:
@@ -308,14 +484,15 @@ def _mux_music(video: Path, music: Path, out: Path, duration: float) -> None:
     ]
     res = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
     if res.returncode != 0:
-        raise TroupeError(f"ffmpeg could not add the music {music}: {_last_line(res.stderr)}")
+        raise TroupeError(f"ffmpeg could not add the music {music}: {last_line(res.stderr)}")
 
 
 # ----------------------------------------------------------------------------- public
-def _check_joints(joints: np.ndarray) -> np.ndarray:
-    """Validate and return ``joints`` as float64 (N, T, 24, 3), N >= 1, T >= 1, all finite."""
+def check_joints(joints: np.ndarray) -> np.ndarray:
+    """Validate and return ``joints`` as float32 (N, T, 24, 3), N >= 1, T >= 1, all finite
+    (float32 keeps 100 dancers x 3 minutes at 300 MB; frames are drawn in float64)."""
     try:
-        arr = np.asarray(joints, dtype=np.float64)
+        arr = np.asarray(joints, dtype=np.float32)
     except (TypeError, ValueError) as err:
         raise TroupeError(f"joints must be a numeric array: {err}") from None
     if arr.ndim != 4 or arr.shape[2:] != (NUM_JOINTS, 3) or arr.shape[0] < 1 or arr.shape[1] < 1:
@@ -324,6 +501,18 @@ def _check_joints(joints: np.ndarray) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise TroupeError("joints contain NaN or infinite values")
     return arr
+
+
+def check_music(music_path: str | os.PathLike | None) -> Path | None:
+    """``music_path`` as a Path after checking ffmpeg can read audio from it (None stays None)."""
+    if music_path is None:
+        return None
+    music = Path(music_path)
+    if not music.is_file():
+        raise TroupeError(f"music file {music} not found")
+    if "Audio:" not in _probe(music):
+        raise TroupeError(f"music file {music} has no audio stream ffmpeg can read")
+    return music
 
 
 def render_video(
@@ -348,7 +537,7 @@ def render_video(
         music_path: audio to mux in as AAC, starting at frame 0 and cut to the video's
             length (T / fps seconds); None for a silent video.
         width, height: even image size, pixels.
-        camera: a preset of :data:`CAMERAS` (see the module docstring).
+        camera: one of :data:`CAMERA_NAMES` (see the module docstring).
         title: text drawn in the top-left corner.
         progress: show a tqdm bar over frames.
         overwrite: replace an existing ``out_path``.
@@ -356,25 +545,23 @@ def render_video(
     Returns:
         ``out_path`` as a Path. Raises TroupeError for bad input or an ffmpeg failure.
     """
-    joints = _check_joints(joints)
+    joints = check_joints(joints)
     for name, value in (("width", width), ("height", height)):
         if not isinstance(value, int) or value < 16 or value % 2:
             raise TroupeError(f"{name} must be an even integer >= 16 (H.264 with yuv420p), got {value!r}")
     if not isinstance(fps, int) or fps < 1:
         raise TroupeError(f"fps must be a positive integer, got {fps!r}")
-    music = None if music_path is None else Path(music_path)
-    if music is not None:
-        if not music.is_file():
-            raise TroupeError(f"music file {music} not found")
-        if "Audio:" not in _probe(music):
-            raise TroupeError(f"music file {music} has no audio stream ffmpeg can read")
-    scene = _Scene(fit_camera(joints, camera, width, height), joints, title)
+    if camera not in CAMERA_NAMES:
+        raise TroupeError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERA_NAMES)}")
+    music = check_music(music_path)
+    cameras = camera_path(joints, camera, width, height, fps)
+    scene = _Scene(cameras[0], joints, title)
     with atomic_path(out_path, overwrite) as tmp:
         if music is None:
-            _encode(scene, joints, tmp, fps, progress)
+            _encode(scene, joints, cameras, tmp, fps, progress)
         else:
             with tempfile.TemporaryDirectory(prefix="troupe-render-") as tmp_dir:
                 video = Path(tmp_dir) / "video.mp4"
-                _encode(scene, joints, video, fps, progress)
+                _encode(scene, joints, cameras, video, fps, progress)
                 _mux_music(video, music, tmp, joints.shape[1] / fps)
     return Path(out_path)

@@ -1,0 +1,232 @@
+"""``troupe render | export | view | plot``: outputs people watch and use.
+
+Every command that takes a dance accepts the same INPUT: a choreography ``.npz``
+(:mod:`troupe.choreography`), an AIOZ-GDance motion ``.pkl`` (its music is looked up
+in the dataset's ``music/`` folder), or a whole dataset folder (``--sequence NAME``,
+or the first sequence of ``--split``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from troupe.cli import positive_int, seconds
+from troupe.errors import TroupeError
+
+
+# ----------------------------------------------------------------------------- input
+def load_dance(path: str | Path, sequence: str | None = None, split: str = "test"):
+    """Resolve a dance INPUT -> (Choreography, its music Path or None, a display name)."""
+    from troupe.choreography import Choreography
+    from troupe.data import gdance
+
+    path = Path(path)
+    if not path.exists():
+        raise TroupeError(f"{path} not found")
+    if path.is_dir():
+        name = sequence or gdance.read_split(path, split)[0]
+        poses, trans, meta = gdance.read_motion(path / "motions_smpl" / f"{name}.pkl")
+        music = gdance.find_music(path, name)
+        return Choreography.from_smpl(poses, trans, int(meta.get("fps", 30)), music=music.name), music, name
+    if sequence:
+        raise TroupeError("--sequence applies only when INPUT is a dataset folder")
+    if path.suffix == ".pkl":
+        poses, trans, meta = gdance.read_motion(path)
+        try:
+            music = gdance.find_music(path.parent.parent, path.stem)
+        except TroupeError:
+            music = None
+        chor = Choreography.from_smpl(poses, trans, int(meta.get("fps", 30)), music=music.name if music else "")
+        return chor, music, path.stem
+    chor = Choreography.load(path)
+    music = None
+    if chor.meta.get("music"):
+        for candidate in (Path(chor.meta["music"]), path.parent / Path(chor.meta["music"]).name):
+            if candidate.is_file():
+                music = candidate
+                break
+    return chor, music, path.stem
+
+
+def _music_choice(args: argparse.Namespace, default: Path | None) -> Path | None:
+    if getattr(args, "no_music", False):
+        return None
+    return Path(args.music) if args.music else default
+
+
+def _crop(joints, fps: int, duration: float | None):
+    return joints if not duration else joints[:, : max(1, int(round(duration * fps)))]
+
+
+def _add_input(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="INPUT",
+                   help="a choreography .npz, an AIOZ-GDance motion .pkl, or a dataset folder")
+    p.add_argument("--sequence", help="with a dataset folder: the sequence to use (default: first of --split)")
+    p.add_argument("--split", default="test", choices=("train", "val", "test"),
+                   help="with a dataset folder: the split whose first sequence is used (default test)")
+
+
+# ----------------------------------------------------------------------------- render / view
+def cmd_render(args: argparse.Namespace) -> None:
+    from troupe.render import render_video
+
+    chor, music, _ = load_dance(args.input, args.sequence, args.split)
+    joints = _crop(chor.joints, chor.fps, args.duration)
+    music = _music_choice(args, music)
+    out = render_video(joints, args.out, fps=chor.fps, music_path=music, camera=args.camera, width=args.width,
+                       height=args.height, title=args.title, progress=not args.quiet, overwrite=args.overwrite)
+    print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / chor.fps:.1f} s, "
+          f"{'music ' + music.name if music else 'no music'})")
+
+
+def cmd_view(args: argparse.Namespace) -> None:
+    from troupe.viewer import write_viewer
+
+    chor, music, name = load_dance(args.input, args.sequence, args.split)
+    joints = _crop(chor.joints, chor.fps, args.duration)
+    music = _music_choice(args, music)
+    out = write_viewer(joints, args.out, chor.fps, music, title=args.title or name, overwrite=args.overwrite)
+    print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / chor.fps:.1f} s, "
+          f"{out.stat().st_size / 1e6:.1f} MB, {'music ' + music.name if music else 'no music'})")
+
+
+# ----------------------------------------------------------------------------- export
+def cmd_export(args: argparse.Namespace) -> None:
+    from troupe.export import export
+
+    chor, _, _ = load_dance(args.input, args.sequence, args.split)
+    if args.duration:
+        frames = max(1, int(round(args.duration * chor.fps)))
+        chor = type(chor)(chor.smpl_poses[:, :frames], chor.root_trans[:, :frames], chor.joints[:, :frames],
+                          chor.fps, chor.meta)
+    paths = export(chor, args.format, args.out, overwrite=args.overwrite, one_file=args.one_file,
+                   units=args.units or "cm")
+    where = paths[0] if len(paths) == 1 else f"{len(paths)} files ({paths[0]} ... {paths[-1].name})"
+    print(f"wrote {where}: {chor.num_dancers} dancers, {chor.num_frames} frames at {chor.fps} fps")
+
+
+# ----------------------------------------------------------------------------- plots
+def _dataset_phase(root: Path):
+    """FFT phase features of every dancer's body joint angles in a dataset folder, labelled by sequence."""
+    from troupe.data import gdance
+    from troupe.plots import fft_phase_features
+
+    files = sorted((root / "motions_smpl").glob("*.pkl"))
+    if not files:
+        raise TroupeError(f"{root} has no motions_smpl/*.pkl; is it a dataset in the AIOZ-GDance layout?")
+    signals, labels = [], []
+    for file in files:
+        poses, _, _ = gdance.read_motion(file)
+        for dancer in poses:
+            signals.append(dancer[:, 3:])  # body joints' axis-angle, without the global orientation
+            labels.append(file.stem)
+    return fft_phase_features(signals), labels
+
+
+def cmd_plot_phase(args: argparse.Namespace) -> None:
+    from troupe import plots
+
+    path = Path(args.input)
+    if path.is_dir():
+        features, groups = _dataset_phase(path)
+        title = args.title or "Phase manifold (FFT phase features of joint angles)"
+    else:
+        features, groups = plots.read_phase_file(path)
+        title = args.title or "Phase manifold"
+    out = plots.save_png(plots.phase_manifold_figure(features, groups, title), args.out, args.overwrite)
+    print(f"wrote {out}")
+
+
+def cmd_plot_curves(args: argparse.Namespace) -> None:
+    from troupe import plots
+
+    metrics = plots.read_metrics(args.run_dir)
+    fig = plots.training_curves_figure(metrics, args.metrics, args.log_y, args.title)
+    print(f"wrote {plots.save_png(fig, args.out, args.overwrite)} ({len(args.metrics or metrics)} metrics)")
+
+
+def cmd_plot_beats(args: argparse.Namespace) -> None:
+    from troupe import plots
+    from troupe.data.gdance import cached_music_features
+
+    chor, music, name = load_dance(args.input, args.sequence, args.split)
+    music = Path(args.music) if args.music else music
+    if music is None:
+        raise TroupeError("no music known for this dance; pass --music")
+    if not music.is_file():
+        raise TroupeError(f"music file {music} not found")
+    joints = _crop(chor.joints, chor.fps, args.duration)
+    if args.dancer is not None:
+        if not 0 <= args.dancer < chor.num_dancers:
+            raise TroupeError(f"--dancer must be in 0..{chor.num_dancers - 1}, got {args.dancer}")
+        joints = joints[args.dancer : args.dancer + 1]
+    beats = cached_music_features(music, fps=chor.fps).beat_frames
+    fig = plots.beat_alignment_figure(joints, chor.fps, beats, args.title)
+    print(f"wrote {plots.save_png(fig, args.out, args.overwrite)} ({name}, {joints.shape[0]} dancers)")
+
+
+# ----------------------------------------------------------------------------- parser
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``troupe render``, ``export``, ``view`` and ``plot``."""
+    from troupe.export import FORMATS
+    from troupe.render import CAMERA_NAMES
+
+    render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
+    _add_input(render)
+    render.add_argument("--out", required=True, help="video file to write (.mp4)")
+    render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
+    render.add_argument("--no-music", action="store_true", help="write a silent video")
+    render.add_argument("--duration", type=seconds, help="render only the first SECONDS")
+    render.add_argument("--camera", default="front", choices=CAMERA_NAMES,
+                        help="front, top, or orbit (circles the group over the clip); default front")
+    render.add_argument("--width", type=positive_int, default=960, help="pixels, even (default 960)")
+    render.add_argument("--height", type=positive_int, default=540, help="pixels, even (default 540)")
+    render.add_argument("--title", help="text in the top-left corner")
+    render.add_argument("--overwrite", action="store_true", help="replace an existing video")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.set_defaults(func=cmd_render)
+
+    export = sub.add_parser("export", help="export a dance as BVH, glTF (.glb) or an AIOZ-GDance pickle")
+    _add_input(export)
+    export.add_argument("--format", required=True, choices=FORMATS, help="bvh, gltf (.glb) or gdance (.pkl)")
+    export.add_argument("--out", required=True,
+                        help="bvh: a folder, NAME.bvh (-> NAME_00.bvh, ...) or a pattern with {i}; with "
+                             "--one-file the .bvh file; gltf: FILE.glb; gdance: FILE.pkl")
+    export.add_argument("--one-file", action="store_true", help="bvh: all dancers in one file, one ROOT each")
+    export.add_argument("--units", choices=("cm", "m"), help="bvh: length unit (default cm)")
+    export.add_argument("--duration", type=seconds, help="export only the first SECONDS")
+    export.add_argument("--overwrite", action="store_true", help="replace existing files")
+    export.set_defaults(func=cmd_export)
+
+    view = sub.add_parser("view", help="write a self-contained HTML page that plays the dance in 3D with its music")
+    _add_input(view)
+    view.add_argument("--out", required=True, help="page to write (.html)")
+    view.add_argument("--music", help="audio to embed (default: the dance's own music, if known)")
+    view.add_argument("--no-music", action="store_true", help="no audio; the page keeps its own clock")
+    view.add_argument("--duration", type=seconds, help="only the first SECONDS")
+    view.add_argument("--title", help="heading of the page (default: the input's name)")
+    view.add_argument("--overwrite", action="store_true", help="replace an existing page")
+    view.set_defaults(func=cmd_view)
+
+    plot = sub.add_parser("plot", help="figures: phase manifold, training curves, beat alignment")
+    plot_sub = plot.add_subparsers(dest="plot_command", required=True, metavar="PLOT")
+    phase = plot_sub.add_parser("phase", help="the phase manifold: a 2D PCA of phase features coloured by group")
+    phase.add_argument("input", metavar="INPUT",
+                       help="an .npz with 'phase' (groups, dancers, frames, channels) or 'phase_0', 'phase_1', ... "
+                            "(frames, channels) plus 'groups'; or a dataset folder (FFT phase features of its "
+                            "joint angles)")
+    curves = plot_sub.add_parser("curves", help="training curves from a run folder's metrics.csv files")
+    curves.add_argument("run_dir", metavar="RUN_DIR", help="folder searched for **/metrics.csv (Lightning CSVLogger)")
+    curves.add_argument("--metrics", nargs="+", metavar="NAME", help="columns to plot (default: all)")
+    curves.add_argument("--log-y", action="store_true", help="logarithmic value axis (for positive metrics)")
+    beats = plot_sub.add_parser("beats", help="joint speed with motion beats against the music's beats")
+    _add_input(beats)
+    beats.add_argument("--music", help="the music (default: the dance's own, if known)")
+    beats.add_argument("--dancer", type=int, help="one dancer's index (default: the mean over all dancers)")
+    beats.add_argument("--duration", type=seconds, help="only the first SECONDS")
+    for p, func in ((phase, cmd_plot_phase), (curves, cmd_plot_curves), (beats, cmd_plot_beats)):
+        p.add_argument("--out", required=True, help="image to write (.png)")
+        p.add_argument("--title", help="figure title")
+        p.add_argument("--overwrite", action="store_true", help="replace an existing image")
+        p.set_defaults(func=func)
