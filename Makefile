@@ -19,9 +19,7 @@ $(BIN)/.installed: pyproject.toml
 venv: $(BIN)/.installed
 
 demo: venv
-	$(BIN)/troupe data synth --out $(DEMO_DIR)/demo_data --groups 10 --duration 20 --seed 0 --overwrite --quiet
-	$(BIN)/troupe render $(DEMO_DIR)/demo_data --split test --out $(DEMO_DIR)/demo.mp4 --overwrite
-	@echo "demo video: $(DEMO_DIR)/demo.mp4"
+	$(BIN)/troupe demo --out-dir $(DEMO_DIR) --dancers 8 --duration 20 --overwrite
 
 # The browser tests need Debian's Chromium (playwright's own browser download cannot
 # work here) and the glTF tests the Khronos validator (npm, into the venv); both are
@@ -36,6 +34,13 @@ test: venv
 
 bench: venv
 	$(BIN)/python benchmarks/synth.py --out benchmarks/results/synth.json
+	$(BIN)/python benchmarks/train.py --out benchmarks/results/train.json
+	$(BIN)/python benchmarks/generate.py --out benchmarks/results/generate.json
+	$(BIN)/python benchmarks/evaluate.py --out benchmarks/results/evaluate.json
+	$(BIN)/python benchmarks/render.py --out benchmarks/results/render.json
+	$(BIN)/troupe data synth --out data/synth --groups 100 --seed 0 --quiet --overwrite
+	$(BIN)/python benchmarks/quality.py --data data/synth --out benchmarks/results/quality.json \
+		--markdown benchmarks/results/quality.md
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

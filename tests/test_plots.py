@@ -125,3 +125,14 @@ def test_cli_plot_beats_on_a_dataset_group_and_a_file(tmp_path, small_dataset, c
     assert "--music" in capsys.readouterr().err
     assert main(["plot", "beats", str(small_dataset), "--split", "train", "--dancer", "99",
                  "--out", str(tmp_path / "d.png")]) == 2
+
+
+def test_plot_phase_of_a_trained_model(small_dataset, tiny_checkpoint, tmp_path, capsys):
+    from troupe.cli import main
+
+    out = tmp_path / "manifold.png"
+    argv = ["plot", "phase", str(small_dataset), "--checkpoint", str(tiny_checkpoint), "--split", "train",
+            "--out", str(out)]
+    assert main(argv) == 0 and out.stat().st_size > 10_000
+    assert main(["plot", "phase", str(out), "--checkpoint", str(tiny_checkpoint), "--out", str(tmp_path / "x.png")]) == 2
+    assert "needs a dataset folder" in capsys.readouterr().err

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 from troupe.cli import positive_int, seconds
 from troupe.errors import TroupeError
 
@@ -124,11 +126,47 @@ def _dataset_phase(root: Path):
     return fft_phase_features(signals), labels
 
 
+def _model_phase(root: Path, checkpoint: str, split: str):
+    """The model's own phase manifold: posterior phase features (A sin 2pi(Ft - S), A cos ...) of every
+    dancer of a dataset split, window after window, labelled by sequence (the paper's Fig. 2)."""
+    import torch
+
+    from troupe.data import gdance
+    from troupe.model.pdvae import canonicalize
+    from troupe.model.phase import phase_features
+    from troupe.train import load_checkpoint
+
+    model, cfg, _ = load_checkpoint(checkpoint)
+    w = cfg.model.window
+    features, labels = [], []
+    for seq in gdance.load_split(root, split, min_frames=w, progress=False):
+        per_window = []
+        for s in range(0, seq.num_frames - w + 1, w):
+            motion = model.layout.pack(torch.from_numpy(seq.smpl_poses[:, s:s + w]),
+                                       torch.from_numpy(seq.root_trans[:, s:s + w]))[None]
+            music = torch.from_numpy(seq.music.features[s:s + w])[None]
+            with torch.no_grad():
+                z = model.encoder(model.motion_norm.normalize(canonicalize(motion, model.layout)),
+                                  model.embed_music(music))
+                per_window.append(phase_features(z, torch.arange(w))[0].flatten(-2).numpy())  # (n, w, 2d)
+        for dancer in np.concatenate(per_window, axis=1):
+            features.append(dancer)
+            labels.append(seq.name)
+    if not features:
+        raise TroupeError(f"no sequence of the {split} split of {root} is as long as the model's window ({w} frames)")
+    return features, labels
+
+
 def cmd_plot_phase(args: argparse.Namespace) -> None:
     from troupe import plots
 
     path = Path(args.input)
-    if path.is_dir():
+    if path.is_dir() and args.checkpoint:
+        features, groups = _model_phase(path, args.checkpoint, args.split)
+        title = args.title or "Phase manifold (the model's posterior phase features)"
+    elif args.checkpoint:
+        raise TroupeError("--checkpoint needs a dataset folder as INPUT")
+    elif path.is_dir():
         features, groups = _dataset_phase(path)
         title = args.title or "Phase manifold (FFT phase features of joint angles)"
     else:
@@ -215,7 +253,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     phase.add_argument("input", metavar="INPUT",
                        help="an .npz with 'phase' (groups, dancers, frames, channels) or 'phase_0', 'phase_1', ... "
                             "(frames, channels) plus 'groups'; or a dataset folder (FFT phase features of its "
-                            "joint angles)")
+                            "joint angles, or with --checkpoint the model's own phase features)")
+    phase.add_argument("--checkpoint", help="with a dataset folder: plot this model's posterior phase features")
+    phase.add_argument("--split", default="test", choices=("train", "val", "test"),
+                       help="with --checkpoint: the dataset split (default test)")
     curves = plot_sub.add_parser("curves", help="training curves from a run folder's metrics.csv files")
     curves.add_argument("run_dir", metavar="RUN_DIR", help="folder searched for **/metrics.csv (Lightning CSVLogger)")
     curves.add_argument("--metrics", nargs="+", metavar="NAME", help="columns to plot (default: all)")
