@@ -20,6 +20,23 @@ def _private_feature_cache(tmp_path_factory):
         os.environ["TROUPE_CACHE"] = old
 
 
+def pytest_configure(config):
+    """Compile librosa's numba kernels once, before any test worker starts.
+
+    librosa caches its numba kernels on disk (cache=True). In a fresh environment two
+    pytest-xdist workers compiling the same kernel at once write that cache concurrently,
+    and the half-written entry later crashes every process that loads it (a segmentation
+    fault in piptrack). The xdist controller runs this hook before it starts the workers.
+    """
+    if hasattr(config, "workerinput"):
+        return  # a worker: the controller already did it
+    from troupe import audio
+    from troupe.data import music_synth
+
+    track = music_synth.synthesize("house", 3.0, seed=0)
+    audio.extract_features(track.wave, track.sr)
+
+
 # Two test workers share two cores: one torch thread each avoids oversubscription (small ops
 # ran 10-20x slower with two threads per worker).
 torch.set_num_threads(1)
