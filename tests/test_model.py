@@ -138,7 +138,7 @@ def test_tiny_model_overfits_one_batch(small_dataset):
         opt.zero_grad()
         res.total.backward()
         opt.step()
-        first = float(res.terms["rec"]) if first is None else first
+        first = float(res.terms["rec"].detach()) if first is None else first
     model.eval()
     final = float(pdvae_loss(model, model(batch["motion"], batch["music"]), batch["mask"], TINY.loss, 0).terms["rec"])
     assert final < first / 10, (first, final)

@@ -118,6 +118,6 @@ def test_gaussian_kl_properties():
 def test_siren_initialisation_bounds():
     mlp = SirenMLP(10, (512, 256), 3, omega=30.0)
     first, second = mlp.body[0].linear.weight, mlp.body[1].linear.weight
-    assert float(first.abs().max()) <= 1 / 10
-    assert float(second.abs().max()) <= math.sqrt(6 / 512) / 30
+    assert float(first.detach().abs().max()) <= 1 / 10
+    assert float(second.detach().abs().max()) <= math.sqrt(6 / 512) / 30
     assert mlp(torch.randn(4, 10)).shape == (4, 3)
