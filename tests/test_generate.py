@@ -134,3 +134,13 @@ def test_cli_generate_writes_a_choreography(checkpoint, song, tmp_path, capsys):
     args = [a if a != str(song) else str(silent) for a in argv]
     args[args.index("--out") + 1] = str(tmp_path / "x.npz")
     assert main(args) == 2 and "silent" in capsys.readouterr().err
+
+
+def test_shipped_model_dances_without_intersections(song, monkeypatch):
+    from troupe import metrics
+
+    monkeypatch.delenv("TROUPE_CHECKPOINT", raising=False)
+    dance = DanceGenerator.from_checkpoint().generate(song, dancers=12, seed=0, duration=4.0, formation_name="grid")
+    assert dance.joints.shape == (12, 120, 24, 3) and np.isfinite(dance.joints).all()
+    assert dance.meta["checkpoint"] == "troupe-synth-tiny.ckpt"
+    assert metrics.tif(dance.joints) == 0.0
