@@ -16,14 +16,14 @@ How one track of any length becomes one continuous dance:
    batched pass per colour predicts root velocity and height, each dancer conditioned on
    the trajectories of its nearest neighbours among earlier colours. The number of
    sequential passes is the number of colours (at most the graph's degree + 1), whatever N.
-5. A final collision pass pushes apart any two pelvises closer than ``min_distance``
-   (smoothly in time), and joints come from the skeleton's FK.
+5. Final collision passes push apart any two pelvises closer than ``min_distance``, then any
+   two dancers whose capsule bodies intersect (the TIF test of troupe.metrics), smoothly in
+   time; joints come from the skeleton's FK.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -132,13 +132,32 @@ def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, 
     return paths.astype(root_xz.dtype)
 
 
-@dataclass
-class _Track:
-    """Per-window music work, shared by all dancers: prior params (d,) and decoder keys/values."""
+def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 24, step: float = 0.08,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 
-    start: int
-    prior: PhaseParams
-    kv: list
+    Per iteration, every intersecting (frame, i, j) pushes i and j ``step`` m apart along their
+    pelvis separation; the pushes are smoothed over time (sigma 4 frames) so nobody jitters.
+    Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged.
+    """
+    from troupe.metrics import intersecting_pairs
+
+    joints, root = joints.copy(), root.copy()
+    for _ in range(iterations):
+        hits = intersecting_pairs(joints)
+        if len(hits) == 0:
+            break
+        f, i, j = hits.T
+        d = root[j, f][:, [0, 2]] - root[i, f][:, [0, 2]]
+        dist = np.linalg.norm(d, axis=-1, keepdims=True)
+        unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
+        push = np.zeros(root.shape[:2] + (2,))
+        np.add.at(push, (i, f), -0.5 * step * unit)
+        np.add.at(push, (j, f), 0.5 * step * unit)
+        push = gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 3.0
+        root[..., [0, 2]] += push.astype(root.dtype)
+        joints[..., [0, 2]] += push[:, :, None, :].astype(joints.dtype)
+    return joints, root
 
 
 class DanceGenerator:
@@ -200,7 +219,7 @@ class DanceGenerator:
             raise TroupeError(f"music longer than {MAX_SECONDS:.0f} s; pass --duration to use part of it")
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress)
-        joints = skeleton.smpl_to_joints(poses, root)
+        joints, root = separate_bodies(skeleton.smpl_to_joints(poses, root), root)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
     # ------------------------------------------------------------------ internals
