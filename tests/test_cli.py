@@ -7,17 +7,8 @@ import pytest
 from troupe.choreography import Choreography
 from troupe.cli import main
 
-
-def _run(argv, capsys):
-    code = main(argv)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def _one_line_error(err):
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("troupe: error: "), err
-    assert "Traceback" not in err
+from cli_helpers import assert_one_line_error as _one_line_error
+from cli_helpers import run_cli as _run
 
 
 def test_console_script_help_and_version():

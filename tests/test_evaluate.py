@@ -6,21 +6,11 @@ import numpy as np
 import pytest
 
 from troupe.choreography import Choreography, file_sha256
-from troupe.cli import main
 from troupe.data import gdance
 from troupe.evaluate import COLUMNS, evaluate, format_table
 
-
-def _run(argv, capsys):
-    code = main(argv)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def _one_line_error(err):
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("troupe: error: "), err
-    assert "Traceback" not in err
+from cli_helpers import assert_one_line_error as _one_line_error
+from cli_helpers import run_cli as _run
 
 
 def _write_generated(small_dataset, folder, names, noise=0.0, music="path", seed=0):
