@@ -18,12 +18,11 @@ import os
 import platform
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import torch
 
-from troupe import __version__
+from troupe import __version__, bench
 from troupe.fileio import atomic_path
 
 CHILD = r"""
@@ -48,35 +47,10 @@ print(json.dumps({"wall_s": wall, "peak_rss_mb": resource.getrusage(resource.RUS
 """
 
 
-def matmul_peak_gflops(size: int = 2048, reps: int = 5) -> float:
-    """Best-of fp32 matmul throughput (GFLOP/s) on this machine."""
-    a, b = torch.randn(size, size), torch.randn(size, size)
-    a @ b
-    best = 0.0
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        a @ b
-        best = max(best, 2 * size ** 3 / (time.perf_counter() - t0) / 1e9)
-    return best
-
-
 def flops_per_dancer_frame(name: str) -> float:
-    """Multiply-adds x 2 per generated dancer-frame: decoder + global motion predictor (per-dancer work).
-
-    The prior and the decoder's music keys/values run once per window and are excluded
-    (they do not grow with the number of dancers).
-    """
     from troupe.config import preset
 
-    c = preset(name).model
-    w, t, k = c.width, c.window, c.neighbours
-    block = 4 * w * w + 2 * w * w + 2 * w * c.ff + 2 * t * w + 2 * t * w  # self, cross q/out, ff, attention
-    decoder = c.blocks * (block + c.phase_channels * w) + c.phase_channels * w + w * c.motion_dim
-    mem = t + k
-    gblock = 4 * w * w + 2 * w * w + 2 * w * w * mem / t + 2 * w * c.ff + 2 * t * w + 2 * mem * w
-    local_in = (c.motion_dim - 3 - 4) * w
-    global_motion = c.global_blocks * gblock + local_in + 2 * c.phase_channels * w * 2 + 3 * w
-    return 2.0 * (decoder + global_motion)
+    return bench.flops_per_dancer_frame(preset(name).model)
 
 
 def main() -> None:
@@ -88,7 +62,7 @@ def main() -> None:
                         help="skip configurations above this many dancer-frames (they are noted as skipped)")
     parser.add_argument("--out", default="benchmarks/results/generate.json")
     args = parser.parse_args()
-    peak = matmul_peak_gflops()
+    peak = bench.matmul_peak_gflops()
     rows = []
     for name in args.presets:
         fpdf = flops_per_dancer_frame(name)

@@ -144,3 +144,13 @@ def test_shipped_model_dances_without_intersections(song, monkeypatch):
     assert dance.joints.shape == (12, 120, 24, 3) and np.isfinite(dance.joints).all()
     assert dance.meta["checkpoint"] == "troupe-synth-tiny.ckpt"
     assert metrics.tif(dance.joints) == 0.0
+
+
+def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--checkpoint", str(checkpoint), "--dancers", "1", "3", "--seconds", "3",
+                 "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert [r["dancers"] for r in result["results"]] == [1, 3]
+    assert result["matmul_peak_fp32_gflops"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
+    assert "GFLOP/s" in capsys.readouterr().out
