@@ -140,7 +140,8 @@ def test_tiny_model_overfits_one_batch(small_dataset):
         opt.step()
         first = float(res.terms["rec"].detach()) if first is None else first
     model.eval()
-    final = float(pdvae_loss(model, model(batch["motion"], batch["music"]), batch["mask"], TINY.loss, 0).terms["rec"])
+    with torch.no_grad():
+        final = float(pdvae_loss(model, model(batch["motion"], batch["music"]), batch["mask"], TINY.loss, 0).terms["rec"])
     assert final < first / 10, (first, final)
 
 
