@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -54,4 +55,41 @@ def atomic_path(path: str | os.PathLike, overwrite: bool = True) -> Iterator[Pat
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        raise
+
+
+def check_output_folder(path: str | os.PathLike, overwrite: bool = False) -> Path:
+    """Return ``path`` as a Path after checking a folder can be written there.
+
+    Raises TroupeError if it exists and is not a folder, if it is a non-empty folder and
+    ``overwrite`` is False, or if its parent does not exist.
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise TroupeError(f"{out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise TroupeError(f"{out} already exists and is not empty; pass --overwrite to replace it")
+    if not out.parent.is_dir():
+        raise TroupeError(f"folder {out.parent} does not exist; create it first")
+    return out
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path``; on success it replaces ``path``.
+
+    On any exception the temporary folder is removed and ``path`` is left as it was.
+    """
+    out = check_output_folder(path, overwrite)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; give the folder the usual mode
+    try:
+        yield tmp
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -32,11 +32,8 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import pickle
 import re
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -50,6 +47,7 @@ from troupe import __version__, audio, skeleton
 from troupe.constants import FPS
 from troupe.data import bvh, choreo_synth, gdance
 from troupe.errors import TroupeError
+from troupe.fileio import atomic_folder, check_output_folder
 
 log = logging.getLogger(__name__)
 
@@ -375,12 +373,7 @@ def build_dataset(motion_dir: str | Path, music_dir: str | Path, out: str | Path
     for folder, what in ((motion_dir, "--motion"), (music_dir, "--music")):
         if not folder.is_dir():
             raise TroupeError(f"{what} {folder} is not a folder")
-    if out.exists() and not out.is_dir():
-        raise TroupeError(f"{out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise TroupeError(f"{out} already exists and is not empty; pass --overwrite to replace it")
-    if not out.parent.is_dir():
-        raise TroupeError(f"folder {out.parent} does not exist; create it first")
+    check_output_folder(out, overwrite)  # fail before the long work
     clips = import_clips(motion_dir, cfg, progress)
     if not clips:
         raise TroupeError(f"no usable clips in {motion_dir}")
@@ -390,11 +383,7 @@ def build_dataset(motion_dir: str | Path, music_dir: str | Path, out: str | Path
     plan = [(g, split, int(rng.integers(len(tracks)))) for g, split in enumerate(group_splits(cfg))]
     builder = _Builder(clips, tracks, cfg)
 
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; give the dataset the usual mode
-    try:
+    with atomic_folder(out, overwrite) as tmp:
         (tmp / "motions_smpl").mkdir()
         (tmp / "music").mkdir()
         members: dict[str, list[str]] = {"train": [], "val": [], "test": []}
@@ -433,10 +422,4 @@ def build_dataset(motion_dir: str | Path, music_dir: str | Path, out: str | Path
                 "tracks": [{"name": tr.path.name, "frames": tr.frames, "beats": len(tr.beats)} for tr in tracks],
                 "groups": records}
         (tmp / "build_info.json").write_text(json.dumps(info, indent=2) + "\n")
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out

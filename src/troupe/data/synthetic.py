@@ -16,10 +16,7 @@ Sequence names end ``_<start>_<end>`` (frames) like the real ones.
 from __future__ import annotations
 
 import json
-import os
 import pickle
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -30,6 +27,7 @@ from troupe import __version__
 from troupe.constants import FPS
 from troupe.data import choreo_synth, music_synth
 from troupe.errors import TroupeError
+from troupe.fileio import atomic_folder
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 
@@ -100,17 +98,7 @@ def write_dataset(out: str | Path, cfg: SynthConfig, overwrite: bool = False, pr
     """
     cfg.validate()
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise TroupeError(f"{out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise TroupeError(f"{out} already exists and is not empty; pass --overwrite to replace it")
-    if not out.parent.is_dir():
-        raise TroupeError(f"folder {out.parent} does not exist; create it first")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; give the dataset the usual mode
-    try:
+    with atomic_folder(out, overwrite) as tmp:
         (tmp / "motions_smpl").mkdir()
         (tmp / "music").mkdir()
         names = []
@@ -137,10 +125,4 @@ def write_dataset(out: str | Path, cfg: SynthConfig, overwrite: bool = False, pr
             split_file(tmp, split).write_text("".join(f"{m}\n" for m in members))
         info = {"generator": "troupe data synth", "troupe_version": __version__, **asdict(cfg)}
         (tmp / "synth_info.json").write_text(json.dumps(info, indent=2) + "\n")
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
