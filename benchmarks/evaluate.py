@@ -15,20 +15,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from troupe import __version__
+from troupe import __version__, bench
 from troupe.choreography import Choreography, file_sha256
 from troupe.data import gdance
 from troupe.data.synthetic import SynthConfig, write_dataset
 from troupe.evaluate import evaluate, format_table, single_torch_thread, to_json
-from troupe.fileio import atomic_path
 
 #: Standard deviation of the pose noise of the "generated" files, radians.
 NOISE_RAD = 0.03
@@ -76,8 +73,7 @@ def main() -> None:
     report = {
         "benchmark": "evaluate",
         "troupe_version": __version__,
-        "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                    "platform": platform.platform(),
+        "machine": {**bench.machine_info(),
                     "load_average_1min_before_after": [round(load_before, 2), round(load_after, 2)]},
         "groups": args.groups,
         "duration_s": args.duration,
@@ -88,9 +84,7 @@ def main() -> None:
         "evaluate_warm_cache_no_floor_s": round(no_floor_s, 3),
         "result": to_json(result),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_out:
-        tmp_out.write_text(json.dumps(report, indent=2) + "\n")
+    bench.write_json(args.out, report)
     print(json.dumps({k: v for k, v in report.items() if k != "result"}, indent=2))
 
 

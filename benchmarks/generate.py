@@ -14,16 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import sys
-from pathlib import Path
 
-import torch
 
 from troupe import __version__, bench
-from troupe.fileio import atomic_path
 
 CHILD = r"""
 import json, resource, sys, time
@@ -83,14 +78,11 @@ def main() -> None:
                              "fraction_of_matmul_peak": round(rate * fpdf / 1e9 / peak, 4)})
                 print(json.dumps(rows[-1]), flush=True)
     out = {"benchmark": "generate", "troupe_version": __version__,
-           "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                       "platform": platform.platform(), "torch": torch.__version__},
+           "machine": bench.machine_info(),
            "matmul_peak_fp32_gflops": round(peak, 1),
            "flops_per_dancer_frame": {p: flops_per_dancer_frame(p) for p in args.presets},
            "results": rows}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(json.dumps(out, indent=2) + "\n")
+    bench.write_json(args.out, out)
     print(json.dumps(out, indent=2))
 
 

@@ -13,19 +13,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__
+from troupe import __version__, bench
 from troupe.choreography import Choreography
 from troupe.data import choreo_synth, music_synth
 from troupe.export import export
-from troupe.fileio import atomic_path
 from troupe.render import render_video
 from troupe.viewer import write_viewer
 
@@ -95,12 +92,10 @@ def main() -> None:
     result = {
         "benchmark": "render",
         "troupe_version": __version__,
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+        "machine": bench.machine_info(),
         "cases": results,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_out:
-        tmp_out.write_text(json.dumps(result, indent=2) + "\n")
+    bench.write_json(args.out, result)
     print(json.dumps(result, indent=2))
 
 

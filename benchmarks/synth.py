@@ -11,17 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
 
-import torch
 
-from troupe import __version__
+from troupe import __version__, bench
 from troupe.data import gdance
 from troupe.data.synthetic import SynthConfig, write_dataset
-from troupe.fileio import atomic_path
 
 
 def main() -> None:
@@ -45,8 +42,7 @@ def main() -> None:
     result = {
         "benchmark": "synth",
         "troupe_version": __version__,
-        "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                    "platform": platform.platform()},
+        "machine": bench.machine_info(),
         "groups": args.groups,
         "duration_s": args.duration,
         "synth_wall_s": round(synth_s, 3),
@@ -55,9 +51,7 @@ def main() -> None:
         "load_train_cold_s": round(load_cold_s, 3),
         "load_train_cached_s": round(load_warm_s, 3),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp_out:
-        tmp_out.write_text(json.dumps(result, indent=2) + "\n")
+    bench.write_json(args.out, result)
     print(json.dumps(result, indent=2))
 
 

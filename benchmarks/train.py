@@ -11,16 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import torch
 
-from troupe import __version__
+from troupe import __version__, bench
 from troupe.config import preset
-from troupe.fileio import atomic_path
 from troupe.model.losses import pdvae_loss
 from troupe.model.pdvae import PDVAE
 from troupe.motion import MotionLayout
@@ -77,13 +73,10 @@ def main() -> None:
                        else None, args.device) for p in args.presets]
     out = {
         "benchmark": "train", "troupe_version": __version__, "device": args.device,
-        "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                    "platform": platform.platform(), "torch": torch.__version__},
+        "machine": bench.machine_info(),
         "results": results,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(json.dumps(out, indent=2) + "\n")
+    bench.write_json(args.out, out)
     print(json.dumps(out, indent=2))
 
 

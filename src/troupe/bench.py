@@ -50,6 +50,23 @@ def flops_per_dancer_frame(c: ModelConfig) -> float:
     return 2.0 * (decoder + global_motion)
 
 
+def machine_info() -> dict:
+    """What a benchmark ran on: cores, torch threads, platform, torch version."""
+    return {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+            "platform": platform.platform(), "torch": torch.__version__}
+
+
+def write_json(path: str | os.PathLike, data: dict) -> None:
+    """Write a benchmark result as indented JSON, atomically, creating the folder."""
+    from pathlib import Path
+
+    from troupe.fileio import atomic_path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+
+
 def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), seconds: float = 10.0) -> dict:
     """Time generation for each dancer count on ``seconds`` of synthetic music features."""
     from troupe.audio import MusicFeatures
@@ -73,14 +90,13 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
                      "dancer_frames_per_s": round(rate, 1), "gflops": round(rate * fpdf / 1e9, 2),
                      "fraction_of_fp32_peak": round(rate * fpdf / 1e9 / peak, 4)})
     return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name,
-            "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                        "platform": platform.platform(), "torch": torch.__version__},
+            "machine": machine_info(),
             "matmul_peak_fp32_gflops": round(peak, 1), "flops_per_dancer_frame": fpdf,
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1), "results": rows}
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    from troupe.fileio import atomic_path, check_output_path
+    from troupe.fileio import check_output_path
 
     if args.out:
         check_output_path(args.out, overwrite=args.overwrite)
@@ -91,8 +107,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
               f"{r['dancer_frames_per_s']:.0f} dancer-frames/s, {r['gflops']:.1f} GFLOP/s "
               f"({100 * r['fraction_of_fp32_peak']:.1f} % of peak)")
     if args.out:
-        with atomic_path(args.out, overwrite=args.overwrite) as tmp:
-            tmp.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.out, result)
         print(f"wrote {args.out}")
 
 
