@@ -121,3 +121,19 @@ def test_resume_after_sigkill_continues_from_the_last_checkpoint(small_dataset, 
     assert resumed.summary["steps"] == target
     steps = [int(r.split(",")[0]) for r in (out / "metrics.csv").read_text().splitlines()[1:] if r]
     assert min(steps) < saved <= max(steps)  # curves from before the kill are kept
+
+
+def test_a_run_that_keeps_diverging_skips_bad_steps_then_stops_with_a_clear_message(small_dataset, tmp_path, capsys):
+    # lr 1e30 throws the weights to ~1e30 after the first step: every later loss is NaN / inf
+    code = main(["train", "--data", str(small_dataset), "--out", str(tmp_path / "run"), "--lr", "1e30",
+                 "--grad-clip", "0", "--max-bad-steps", "3", "--max-steps", "50", "--batch-size", "2", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "training diverged: 4 steps had a non-finite loss" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("flag", [["--lr", "nan"], ["--lr", "-1"], ["--grad-clip", "-0.5"], ["--grad-clip", "inf"]])
+def test_bad_optimiser_numbers_are_refused(small_dataset, tmp_path, capsys, flag):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--data", str(small_dataset), "--out", str(tmp_path / "run"), *flag])
+    assert exc.value.code == 2

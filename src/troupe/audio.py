@@ -14,6 +14,7 @@ at 30 fps). The row layout lives only here, in :data:`FEATURE_LAYOUT`; use
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import types
@@ -25,7 +26,7 @@ import librosa
 import numpy as np
 import soundfile as sf
 
-from troupe.constants import FPS
+from troupe.constants import FPS, MAX_MUSIC_SECONDS, MIN_SAMPLE_RATE
 from troupe.errors import TroupeError
 
 #: Audio samples per motion frame; the feature sample rate is ``fps * HOP_LENGTH``.
@@ -113,7 +114,8 @@ def beat_frames_from_times(times_s: np.ndarray, fps: int = FPS) -> np.ndarray:
 
 
 def load_audio(
-    path: str | os.PathLike, sr: int | None = None, duration: float | None = None
+    path: str | os.PathLike, sr: int | None = None, duration: float | None = None,
+    max_seconds: float = MAX_MUSIC_SECONDS,
 ) -> tuple[np.ndarray, int]:
     """Read an audio file as a mono float32 waveform.
 
@@ -121,6 +123,8 @@ def load_audio(
         path: a wav, mp3, ogg or flac file (mono or multi-channel, any sample rate).
         sr: resample to this rate in Hz; None keeps the file's own rate.
         duration: keep only the first ``duration`` seconds; None keeps it all.
+        max_seconds: refuse (before decoding all of it) a file longer than this when no
+            ``duration`` is given, so that memory stays bounded.
 
     Returns:
         (wave, sr): wave is float32 (N,) in [-1, 1] (channels averaged), sr in Hz.
@@ -128,7 +132,8 @@ def load_audio(
     Raises:
         TroupeError (one line naming the file) if the file is missing, a folder,
         not audio, corrupt or truncated, empty, silent (peak below SILENCE_PEAK),
-        or holds NaN/inf samples; also for a non-positive ``sr`` or ``duration``.
+        or holds NaN/inf samples, is sampled below MIN_SAMPLE_RATE or is longer than
+        ``max_seconds``; also for a non-positive ``sr`` or ``duration``.
     """
     p = Path(path)
     if sr is not None and (int(sr) != sr or sr <= 0):
@@ -141,12 +146,20 @@ def load_audio(
         raise TroupeError(f"audio file {p} does not exist; check the path")
     if not os.access(p, os.R_OK):
         raise TroupeError(f"cannot read {p}: permission denied; check the file's permissions")
-    try:
-        data, native_sr = _read_soundfile(p, duration)
-    except TroupeError:
-        raise
-    except Exception:
-        data, native_sr = _read_librosa(p, duration)
+    if duration is not None and duration > max_seconds:
+        raise TroupeError(f"{p}: duration {duration:g} s is over the limit of {max_seconds:g} s "
+                          f"(raise it with --max-seconds)")
+    with _native_stderr_silenced():
+        try:
+            data, native_sr = _read_soundfile(p, duration, max_seconds)
+        except TroupeError:
+            raise
+        except Exception:
+            data, native_sr = _read_librosa(p, duration, max_seconds)
+    if native_sr < MIN_SAMPLE_RATE:
+        raise TroupeError(f"{p} is sampled at {native_sr} Hz; music needs at least {MIN_SAMPLE_RATE} Hz")
+    if duration is None and data.shape[0] > max_seconds * native_sr:
+        raise TroupeError(_too_long(p, data.shape[0] / native_sr, max_seconds))
     wave = _check_samples(p, data).mean(axis=1, dtype=np.float32)
     if float(np.max(np.abs(wave))) < SILENCE_PEAK:
         raise TroupeError(f"{p} is silent (peak amplitude below {SILENCE_PEAK:g}); give a file with audible music")
@@ -156,13 +169,45 @@ def load_audio(
     return wave, native_sr
 
 
-def _read_soundfile(p: Path, duration: float | None) -> tuple[np.ndarray, int]:
+@contextlib.contextmanager
+def _native_stderr_silenced():
+    """Send file descriptor 2 to /dev/null for the duration.
+
+    The MP3 decoder inside libsndfile (mpg123) prints "Note: ..." lines straight to
+    the process's stderr for damaged files; troupe's own message says what is wrong.
+    """
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _too_long(p: Path, seconds: float, max_seconds: float) -> str:
+    return (f"{p} lasts {seconds:.0f} s, over the limit of {max_seconds:g} s; "
+            f"use part of it with --duration or raise the limit with --max-seconds")
+
+
+def _read_soundfile(p: Path, duration: float | None, max_seconds: float) -> tuple[np.ndarray, int]:
     """Read ``p`` with soundfile: float32 (N, channels) samples and the rate in Hz.
 
-    Raises soundfile's own errors for anything it cannot open or decode (the
-    caller falls back to librosa), and TroupeError for a truncated WAV.
+    The header is checked before any sample is decoded (rate, length against
+    ``max_seconds``, truncation). Raises soundfile's own errors for anything it
+    cannot open or decode (the caller falls back to librosa), TroupeError otherwise.
     """
     with sf.SoundFile(p) as f:
+        if f.samplerate < MIN_SAMPLE_RATE:
+            raise TroupeError(f"{p} is sampled at {f.samplerate} Hz; music needs at least {MIN_SAMPLE_RATE} Hz")
+        if duration is None and f.frames > max_seconds * f.samplerate:
+            raise TroupeError(_too_long(p, f.frames / f.samplerate, max_seconds))
         if _wav_truncated(f.extra_info):
             raise TroupeError(f"{p} is truncated (its data ends before its header says); re-export or re-download it")
         frames = -1 if duration is None else int(round(duration * f.samplerate))
@@ -186,15 +231,18 @@ def _wav_truncated(log: str) -> bool:
     return declared not in _UNKNOWN_SIZES and actual < declared
 
 
-def _read_librosa(p: Path, duration: float | None) -> tuple[np.ndarray, int]:
+def _read_librosa(p: Path, duration: float | None, max_seconds: float) -> tuple[np.ndarray, int]:
     """Read ``p`` with librosa/audioread: float32 (N, channels) samples and the rate in Hz.
 
-    Raises TroupeError if that fails too: the file is not audio we can decode.
+    Decodes at most ``duration`` seconds, or one second past ``max_seconds`` (so the
+    caller can tell a file over the limit). Raises TroupeError if decoding fails: the
+    file is not audio we can decode.
     """
+    cap = duration if duration is not None else max_seconds + 1.0
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # librosa's "PySoundFile failed" and audioread deprecations
-            wave, native_sr = librosa.load(p, sr=None, mono=False, duration=duration, dtype=np.float32)
+            wave, native_sr = librosa.load(p, sr=None, mono=False, duration=cap, dtype=np.float32)
     except Exception:
         raise TroupeError(
             f"{p} is not readable audio (corrupt, truncated or an unknown format); give a {_FORMATS} file"
@@ -275,13 +323,15 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
     )
 
 
-def music_features(path: str | os.PathLike, fps: int = FPS, duration: float | None = None) -> MusicFeatures:
+def music_features(path: str | os.PathLike, fps: int = FPS, duration: float | None = None,
+                   max_seconds: float = MAX_MUSIC_SECONDS) -> MusicFeatures:
     """Load an audio file and compute its music features (see :func:`extract_features`).
 
     Args:
         path: a wav, mp3, ogg or flac file.
         fps: motion frames per second.
         duration: use only the first ``duration`` seconds; None uses it all.
+        max_seconds: the longest music accepted (see :func:`load_audio`).
 
     Returns:
         MusicFeatures with features float32 (T, FEATURE_DIM), T = round(seconds * fps).
@@ -289,7 +339,7 @@ def music_features(path: str | os.PathLike, fps: int = FPS, duration: float | No
     Raises:
         TroupeError (one line naming the file) for any problem with the file.
     """
-    wave, sr = load_audio(path, duration=duration)
+    wave, sr = load_audio(path, duration=duration, max_seconds=max_seconds)
     try:
         return extract_features(wave, sr, fps)
     except TroupeError as err:

@@ -106,10 +106,16 @@ class Choreography:
                 if missing:
                     raise TroupeError(f"{path} is not a troupe choreography (missing {', '.join(missing)})")
                 arrays = {k: z[k] for k in ARRAY_FIELDS}
-                meta = {k: z[k].item() for k in META_FIELDS if k in z.files}
-                fps = int(z["fps"])
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+                meta = {k: z[k].item() for k in META_FIELDS if k in z.files and z[k].size == 1}
+                fps = z["fps"]
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, MemoryError) as exc:
             raise TroupeError(f"{path} is not a readable .npz file ({type(exc).__name__})") from None
+        if fps.size != 1 or fps.dtype.kind not in "iuf" or not np.isfinite(fps).all() or not 1 <= fps.item() <= 1000:
+            raise TroupeError(f"{path}: fps must be one number between 1 and 1000")
+        fps = int(fps.item())
+        for k, v in arrays.items():
+            if v.dtype.kind not in "iuf":
+                raise TroupeError(f"{path}: {k} must hold numbers, not {v.dtype}")
         for k, v in arrays.items():
             if not np.isfinite(v).all():
                 raise TroupeError(f"{path}: {k} contains NaN or inf")

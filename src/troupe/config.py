@@ -90,7 +90,8 @@ class OptimConfig:
     lr: float = 1e-4
     batch_size: int = 32
     weight_decay: float = 0.0
-    grad_clip: float = 1.0
+    grad_clip: float = 1.0  # gradient-norm clip; 0 turns clipping off
+    max_nonfinite_steps: int = 20  # stop the run when more steps than this had a NaN / inf loss
     max_steps: int = 100_000
     val_every: int = 500
     num_workers: int = 0

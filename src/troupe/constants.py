@@ -9,3 +9,11 @@ FPS = 30
 
 #: Units and axes used everywhere: metres, y up, the floor is the plane y = 0.
 UP_AXIS = 1
+
+#: Default limits that keep one run's time and memory bounded; each can be raised with a flag
+#: (``troupe generate --max-seconds / --max-dancers``) or a keyword of the same name.
+MAX_MUSIC_SECONDS = 1800.0  # 30 minutes of music
+MAX_DANCERS = 10_000
+
+#: Audio sampled below this rate (Hz) carries no music the features can use.
+MIN_SAMPLE_RATE = 4000

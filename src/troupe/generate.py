@@ -34,15 +34,13 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, skeleton
 from troupe.choreography import Choreography, file_sha256
+from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features, wrap_cycles
 from troupe.start_positions import check_spacing, formation, sample_start_positions
 
-#: Limits that keep a typo from asking for a week of compute; raise with the API's arguments.
-MAX_DANCERS = 10_000
-MAX_SECONDS = 1800.0
 #: Pelvises closer than this (m) after generation are pushed apart.
 MIN_DISTANCE = 0.7
 
@@ -186,7 +184,8 @@ class DanceGenerator:
     # ------------------------------------------------------------------ public API
     def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
                  formation_name: str | None = None, start: np.ndarray | None = None, batch: int = 64,
-                 progress: bool = False, max_dancers: int = MAX_DANCERS) -> Choreography:
+                 progress: bool = False, max_dancers: int = MAX_DANCERS,
+                 max_seconds: float = MAX_MUSIC_SECONDS) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -197,17 +196,21 @@ class DanceGenerator:
             formation_name / start: a named formation, or start positions (n, 2) in metres;
                 neither: sampled from the checkpoint's start-position mixture (else a grid).
             batch: dancers decoded at once (bounds memory).
+            max_dancers / max_seconds: limits that keep a typo from asking for a week of
+                compute (defaults in :mod:`troupe.constants`); raise them to go further.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
-            raise TroupeError(f"--dancers must be between 1 and {max_dancers}, got {dancers}")
+            raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
+                              f"got {dancers}")
+        if duration is not None and not (np.isfinite(duration) and 0 < duration <= max_seconds):
+            raise TroupeError(f"--duration must be between 0 and {max_seconds:g} s (raise the limit with "
+                              f"--max-seconds), got {duration}")
         meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
         if isinstance(music, audio.MusicFeatures):
             feats = music
         else:
             path = Path(music)
-            if duration is not None and duration > MAX_SECONDS:
-                raise TroupeError(f"--duration is limited to {MAX_SECONDS:.0f} s")
-            feats = audio.music_features(path, fps=self.cfg.fps)
+            feats = audio.music_features(path, fps=self.cfg.fps, duration=duration, max_seconds=max_seconds)
             meta.update(music=str(path), music_sha256=file_sha256(path))
         total = feats.num_frames
         if duration is not None:
@@ -215,8 +218,9 @@ class DanceGenerator:
             if want > total:
                 raise TroupeError(f"--duration {duration:g} s is longer than the music ({total / self.cfg.fps:.1f} s)")
             total = max(1, want)
-        if total / self.cfg.fps > MAX_SECONDS:
-            raise TroupeError(f"music longer than {MAX_SECONDS:.0f} s; pass --duration to use part of it")
+        if total / self.cfg.fps > max_seconds:
+            raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
+                              f"or raise the limit with --max-seconds")
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress)
         joints, root = separate_bodies(skeleton.smpl_to_joints(poses, root), root)

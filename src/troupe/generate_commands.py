@@ -18,7 +18,8 @@ def cmd_generate(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     dance = gen.generate(args.music, dancers=args.dancers, seed=args.seed, duration=args.duration,
-                         formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet)
+                         formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
+                         max_dancers=args.max_dancers, max_seconds=args.max_seconds)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -27,12 +28,15 @@ def cmd_generate(args: argparse.Namespace) -> None:
 def cmd_demo(args: argparse.Namespace) -> None:
     from pathlib import Path
 
+    from troupe.constants import MAX_MUSIC_SECONDS
     from troupe.data import music_synth
     from troupe.errors import TroupeError
     from troupe.fileio import check_output_path
     from troupe.generate import DanceGenerator
     from troupe.render import render_video
 
+    if args.duration > MAX_MUSIC_SECONDS:
+        raise TroupeError(f"--duration must be at most {MAX_MUSIC_SECONDS:g} s, got {args.duration:g}")
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     song, dance_path, video = out / "demo_song.wav", out / "demo.npz", out / "demo.mp4"
@@ -55,6 +59,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
+    from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
@@ -69,6 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="start formation (default: sampled from the training data's start positions)")
     where.add_argument("--start", metavar="FILE.json", help="start positions: a JSON list of [x, z] metres")
     p.add_argument("--batch", type=positive_int, default=64, help="dancers decoded at once (default 64)")
+    p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,
+                   help=f"refuse more dancers than this (default {MAX_DANCERS})")
+    p.add_argument("--max-seconds", type=seconds, default=MAX_MUSIC_SECONDS,
+                   help=f"refuse music longer than this without --duration (default {MAX_MUSIC_SECONDS:g})")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_generate)

@@ -58,8 +58,10 @@ class PDVAEModule(L.LightningModule):
         if not torch.isfinite(res.total):
             self.skipped_steps += 1
             self.log("train/skipped_steps", float(self.skipped_steps))
-            if self.skipped_steps > 20:
-                raise TroupeError("training diverged: more than 20 steps had a non-finite loss; lower --lr")
+            limit = self.cfg.optim.max_nonfinite_steps
+            if self.skipped_steps > limit:
+                raise TroupeError(f"training diverged: {self.skipped_steps} steps had a non-finite loss (limit "
+                                  f"{limit}, --max-bad-steps); lower --lr or --grad-clip, or check the data")
             return None
         bs = batch["motion"].shape[0]
         self.log("train/loss", res.total, prog_bar=True, batch_size=bs)
@@ -197,6 +199,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         warnings.filterwarnings("ignore", message=".*does not have many workers.*")
         warnings.filterwarnings("ignore", message=".*resuming from a checkpoint that ended before the epoch.*")
         warnings.filterwarnings("ignore", message=".*LeafSpec.*")
+        warnings.filterwarnings("ignore", message=".*training_step. returned .None.*")
         warnings.filterwarnings("ignore", message=".*Checkpoint directory .* exists and is not empty.*")
         trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None, weights_only=True)
     last = ckpt_dir / "last.ckpt"
@@ -282,20 +285,29 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE,
     if not path.is_file():
         raise TroupeError(f"checkpoint {path} not found")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. torch's note on a foreign file's pickle protocol
+            ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # torch raises many types for foreign or corrupt files
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise TroupeError(f"{path} is not a readable troupe checkpoint ({first[:160]})") from None
     if not isinstance(ckpt, dict) or "troupe" not in ckpt or "state_dict" not in ckpt:
         raise TroupeError(f"{path} is not a troupe checkpoint (no troupe metadata)")
     info = ckpt["troupe"]
+    if not isinstance(info, dict) or not isinstance(info.get("config"), dict) or not isinstance(ckpt["state_dict"],
+                                                                                               dict):
+        raise TroupeError(f"{path} is not a troupe checkpoint (damaged metadata)")
     major = str(info.get("version", "0")).split(".")[0]
     if major != __version__.split(".")[0]:
         raise TroupeError(f"{path} was written by troupe {info.get('version')}, which this troupe "
                           f"{__version__} cannot read; use a matching troupe version")
     cfg = TrainConfig.from_dict(info["config"])
     model = PDVAE(cfg.model)
-    state = {k[len("model."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
+    state = {k[len("model."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("model.")}
+    bad = [k for k, v in state.items() if not isinstance(v, torch.Tensor) or not torch.isfinite(v.float()).all()]
+    if bad:
+        raise TroupeError(f"{path}: damaged weights (NaN, inf or not tensors in {bad[0]}"
+                          f"{f' and {len(bad) - 1} more' if len(bad) > 1 else ''})")
     try:
         model.load_state_dict(state)
     except RuntimeError as exc:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from troupe.cli import positive_int
+from troupe.cli import non_negative_float, positive_float, positive_int
 
 
 def _devices(text: str) -> str | int:
@@ -18,7 +18,9 @@ def cmd_train(args: argparse.Namespace) -> None:
 
     cfg = preset(args.preset)
     optim = {k: v for k, v in (("max_steps", args.max_steps), ("batch_size", args.batch_size), ("lr", args.lr),
-                                ("val_every", args.val_every), ("num_workers", args.workers)) if v is not None}
+                                ("val_every", args.val_every), ("num_workers", args.workers),
+                                ("grad_clip", args.grad_clip), ("max_nonfinite_steps", args.max_bad_steps))
+             if v is not None}
     cfg = cfg.replace(optim=dataclasses.replace(cfg.optim, **optim), seed=args.seed)
     result = train(args.data, args.out, cfg, resume=args.resume, overwrite=args.overwrite, devices=args.devices,
                    num_nodes=args.num_nodes, strategy=args.strategy, accelerator=args.accelerator,
@@ -40,7 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default="tiny", choices=PRESETS, help="model size (default tiny; paper = the paper's)")
     p.add_argument("--max-steps", type=positive_int, help="training steps (default: the preset's)")
     p.add_argument("--batch-size", type=positive_int, help="windows per batch per device (default: the preset's)")
-    p.add_argument("--lr", type=float, help="Adam learning rate (default: the preset's)")
+    p.add_argument("--lr", type=positive_float, help="Adam learning rate (default: the preset's)")
+    p.add_argument("--grad-clip", type=non_negative_float, metavar="NORM",
+                   help="clip the gradient norm to NORM; 0 turns clipping off (default 1.0)")
+    p.add_argument("--max-bad-steps", type=int, metavar="K",
+                   help="stop when more than K steps had a NaN or inf loss (they are skipped; default 20)")
     p.add_argument("--val-every", type=positive_int, help="validate and checkpoint every K steps")
     p.add_argument("--workers", type=int, help="data-loading worker processes (default 0)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

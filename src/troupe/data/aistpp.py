@@ -88,9 +88,11 @@ def read_aist_motion(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise TroupeError(f"{path}: smpl_trans must be {(poses.shape[0], 3)}, got {trans.shape}")
     if scaling.shape != (1,) or not np.isfinite(scaling[0]) or scaling[0] <= 0:
         raise TroupeError(f"{path}: smpl_scaling must be one positive number, got {scaling}")
+    with np.errstate(over="ignore"):
+        poses, trans = poses.astype(np.float32), (trans / scaling[0]).astype(np.float32)
     if not (np.isfinite(poses).all() and np.isfinite(trans).all()):
-        raise TroupeError(f"{path}: contains NaN or inf values")
-    return poses.astype(np.float32), (trans / scaling[0]).astype(np.float32)
+        raise TroupeError(f"{path}: contains NaN or inf values (or numbers too large for metres)")
+    return poses, trans
 
 
 def find_aist_music(root: Path, name: str) -> Path:

@@ -106,10 +106,11 @@ def read_motion(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
     if missing:
         raise TroupeError(f"{path}: missing {', '.join(missing)}")
     try:
-        poses = np.asarray(data["smpl_poses"], dtype=np.float32)
-        trans = np.asarray(data["root_trans"], dtype=np.float32)
-        orients = data.get("smpl_orients")
-        orients = None if orients is None else np.asarray(orients, dtype=np.float32)
+        with np.errstate(over="ignore"):  # numbers beyond float32 become inf and are refused below
+            poses = np.asarray(data["smpl_poses"], dtype=np.float32)
+            trans = np.asarray(data["root_trans"], dtype=np.float32)
+            orients = data.get("smpl_orients")
+            orients = None if orients is None else np.asarray(orients, dtype=np.float32)
     except (TypeError, ValueError):
         raise TroupeError(f"{path}: smpl_poses / root_trans are not numeric arrays") from None
     if poses.ndim == 2:

@@ -48,7 +48,7 @@ def loads(data: bytes, source: str = "<bytes>"):
         return _RestrictedUnpickler(io.BytesIO(data)).load()
     except pickle.UnpicklingError as exc:
         raise TroupeError(f"{source}: not a plain-data pickle ({exc}); refusing to load it") from None
-    except (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError, MemoryError, ImportError) as exc:
+    except Exception as exc:  # noqa: BLE001 - damaged bytes make the unpickler raise almost anything
         raise TroupeError(f"{source}: corrupt or truncated pickle ({type(exc).__name__})") from None
 
 
