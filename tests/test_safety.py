@@ -439,3 +439,32 @@ def test_no_command_overwrites_an_existing_output_without_overwrite(tmp_path, ca
     assert existing.read_text() == "the user's work"
     assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(p.name for p in (existing, *existing.parents)
                                                                   if tmp_path in p.parents)
+
+
+def test_a_kill_mid_write_leaves_the_old_file(tmp_path):
+    """SIGKILL a video render while it writes; the old output is still there, whole."""
+    import signal
+    import time
+
+    rng = np.random.default_rng(4)
+    poses = rng.normal(0, 0.1, (3, 600, 72)).astype(np.float32)
+    trans = np.tile(np.array([0, 0.95, 0], np.float32), (3, 600, 1))
+    trans[:, :, 0] = np.arange(3)[:, None] * 1.5
+    Choreography(poses, trans, skeleton.smpl_to_joints(poses, trans), 30, {}).save(tmp_path / "d.npz")
+    out = tmp_path / "d.mp4"
+    out.write_bytes(b"the old video")
+    proc = subprocess.Popen([sys.executable, "-m", "troupe", "render", str(tmp_path / "d.npz"), "--out", str(out),
+                             "--overwrite", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            partial = [p for p in tmp_path.glob(".d.mp4.*") if p.stat().st_size > 0]
+            if partial:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the render never started writing")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert out.read_bytes() == b"the old video"
