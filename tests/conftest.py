@@ -1,6 +1,7 @@
 """Shared fixtures: a small synthetic dataset made once per test session."""
 
 import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -68,3 +69,24 @@ def tiny_checkpoint(small_dataset, tmp_path_factory):
     cfg = tiny.replace(model=dataclasses.replace(tiny.model, window=64, width=32, ff=64, phase_channels=16),
                        optim=dataclasses.replace(tiny.optim, batch_size=4, max_steps=3, val_every=3))
     return train(small_dataset, tmp_path_factory.mktemp("gen") / "run", cfg, progress=False).last_checkpoint
+
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run", "--autoplay-policy=no-user-gesture-required"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's headless Chromium driven by playwright (skipped only with TROUPE_SKIP_BROWSER=1)."""
+    if os.environ.get("TROUPE_SKIP_BROWSER") == "1":
+        pytest.skip("TROUPE_SKIP_BROWSER=1")
+    if not Path(CHROMIUM).is_file():
+        pytest.fail(f"{CHROMIUM} is missing: `make test` installs it (apt-get install chromium); "
+                    "set TROUPE_SKIP_BROWSER=1 to skip browser tests")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        chromium = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield chromium
+        chromium.close()

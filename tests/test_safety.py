@@ -26,7 +26,7 @@ from cli_helpers import assert_one_line_error, run_cli
 from troupe import audio, skeleton
 from troupe.choreography import Choreography
 from troupe.data import bvh as bvh_reader
-from troupe.data import gdance, safe_pickle
+from troupe.data import gdance
 from troupe.data.aistpp import read_aist_motion
 from troupe.errors import TroupeError
 from troupe.export.bvh import write_bvh

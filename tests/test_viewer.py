@@ -7,7 +7,6 @@ installs Chromium when /usr/bin/chromium is missing."""
 from __future__ import annotations
 
 import base64
-import os
 import re
 from pathlib import Path
 
@@ -22,9 +21,6 @@ from troupe.data import gdance
 from troupe.errors import TroupeError
 from troupe.viewer import decode_motion, encode_motion, page_html, write_viewer
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run", "--autoplay-policy=no-user-gesture-required"]
 FPS = 30
 
 
@@ -95,21 +91,7 @@ def test_cli_view_of_a_dataset_group(tmp_path, small_dataset, capsys):
 
 
 # ----------------------------------------------------------------------------- the real browser
-@pytest.fixture(scope="module")
-def browser():
-    if os.environ.get("TROUPE_SKIP_BROWSER") == "1":
-        pytest.skip("TROUPE_SKIP_BROWSER=1")
-    if not Path(CHROMIUM).is_file():
-        pytest.fail(f"{CHROMIUM} is missing: `make test` installs it (apt-get install chromium); "
-                    "set TROUPE_SKIP_BROWSER=1 to skip browser tests")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        chromium = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield chromium
-        chromium.close()
-
-
+# (the ``browser`` fixture is in conftest.py)
 def _open(browser, path: Path):
     page = browser.new_page(viewport={"width": 800, "height": 520})
     errors: list[str] = []

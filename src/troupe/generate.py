@@ -24,6 +24,7 @@ How one track of any length becomes one continuous dance:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -185,7 +186,8 @@ class DanceGenerator:
     def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
                  formation_name: str | None = None, start: np.ndarray | None = None, batch: int = 64,
                  progress: bool = False, max_dancers: int = MAX_DANCERS,
-                 max_seconds: float = MAX_MUSIC_SECONDS) -> Choreography:
+                 max_seconds: float = MAX_MUSIC_SECONDS,
+                 on_progress: Callable[[float], None] | None = None) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -196,6 +198,7 @@ class DanceGenerator:
             formation_name / start: a named formation, or start positions (n, 2) in metres;
                 neither: sampled from the checkpoint's start-position mixture (else a grid).
             batch: dancers decoded at once (bounds memory).
+            on_progress: called with the fraction of windows done (0..1) after each window.
             max_dancers / max_seconds: limits that keep a typo from asking for a week of
                 compute (defaults in :mod:`troupe.constants`); raise them to go further.
         """
@@ -222,7 +225,7 @@ class DanceGenerator:
             raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
                               f"or raise the limit with --max-seconds")
         pos0 = self._start_positions(dancers, seed, formation_name, start)
-        poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress)
+        poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress)
         joints, root = separate_bodies(skeleton.smpl_to_joints(poses, root), root)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
@@ -239,7 +242,8 @@ class DanceGenerator:
         return formation(name or "grid", n, seed=seed)
 
     @torch.no_grad()
-    def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool):
+    def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
+               on_progress: Callable[[float], None] | None = None):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -292,6 +296,8 @@ class DanceGenerator:
             if end < frames:
                 root_xz[:, end] = root_xz[:, end - 1] + vel[:, end - 1] / self.cfg.fps
             bar.update(1)
+            if on_progress is not None:
+                on_progress((wi + 1) / len(starts))
         bar.close()
         root_xz = resolve_collisions(root_xz[:, :total])
         aa = skeleton.sixd_to_axis_angle(torch.from_numpy(rot6d[:, :total]).reshape(n, total, -1, 6))

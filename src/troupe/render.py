@@ -34,6 +34,7 @@ import math
 import os
 import subprocess
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -454,7 +455,7 @@ def _probe(path: Path) -> str:
 
 
 def _encode(scene: _Scene, joints: np.ndarray, cameras: list[Camera], path: Path, fps: int,
-            progress: bool) -> None:
+            progress: bool, on_progress: Callable[[float], None] | None = None) -> None:
     """Render every frame of ``joints`` (N, T, 24, 3) seen by ``cameras`` (T) and encode
     H.264 yuv420p to ``path``."""
     writer = imageio_ffmpeg.write_frames(
@@ -466,6 +467,8 @@ def _encode(scene: _Scene, joints: np.ndarray, cameras: list[Camera], path: Path
         writer.send(None)
         for t in tqdm(range(joints.shape[1]), desc="render", unit="frame", disable=not progress):
             writer.send(scene.render(joints[:, t].astype(np.float64), cameras[t]))
+            if on_progress is not None and (t % 15 == 14 or t == joints.shape[1] - 1):
+                on_progress((t + 1) / joints.shape[1])
     except OSError as err:
         raise TroupeError(f"ffmpeg failed while encoding {path.name}: {str(err).splitlines()[0]}") from None
     finally:
@@ -527,6 +530,7 @@ def render_video(
     title: str | None = None,
     progress: bool = True,
     overwrite: bool = True,
+    on_progress: Callable[[float], None] | None = None,
 ) -> Path:
     """Render a group dance to an mp4 (H.264, yuv420p) with all dancers in one scene.
 
@@ -541,6 +545,7 @@ def render_video(
         title: text drawn in the top-left corner.
         progress: show a tqdm bar over frames.
         overwrite: replace an existing ``out_path``.
+        on_progress: called with the fraction of frames drawn (0..1) every 15 frames.
 
     Returns:
         ``out_path`` as a Path. Raises TroupeError for bad input or an ffmpeg failure.
@@ -558,10 +563,10 @@ def render_video(
     scene = _Scene(cameras[0], joints, title)
     with atomic_path(out_path, overwrite) as tmp:
         if music is None:
-            _encode(scene, joints, cameras, tmp, fps, progress)
+            _encode(scene, joints, cameras, tmp, fps, progress, on_progress)
         else:
             with tempfile.TemporaryDirectory(prefix="troupe-render-") as tmp_dir:
                 video = Path(tmp_dir) / "video.mp4"
-                _encode(scene, joints, cameras, video, fps, progress)
+                _encode(scene, joints, cameras, video, fps, progress, on_progress)
                 _mux_music(video, music, tmp, joints.shape[1] / fps)
     return Path(out_path)

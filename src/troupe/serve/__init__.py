@@ -1,0 +1,5 @@
+"""``troupe serve``: a local web app where a user drops a song and gets a group dance.
+
+:mod:`troupe.serve.app` holds the FastAPI application, :mod:`troupe.serve.jobs` the bounded
+job queue, :mod:`troupe.serve.pipeline` what one job does, ``page.html`` the page.
+"""

@@ -1,0 +1,227 @@
+"""The web app of ``troupe serve``: a FastAPI application around one :class:`DanceGenerator`.
+
+Why FastAPI and not Gradio: the result is troupe's own offline 3D viewer page (music and
+motion in one HTML file, already tested in a browser), which a small FastAPI app serves
+as is; it adds three small packages instead of Gradio's hundred, runs with no network at
+all (no CDN, no analytics), and gives exact control over the queue, upload limits and
+file names that a shared machine needs.
+
+Routes:
+
+- ``GET /``: the page (upload, settings, progress, viewer, downloads).
+- ``GET /api/config``: limits, styles and formations the page offers.
+- ``POST /api/jobs``: multipart form (``music`` file or ``builtin`` style, ``dancers``,
+  ``formation``, ``start`` JSON file, ``seed``, ``duration``) -> 202 ``{"id": ...}``; 400 /
+  413 ``{"error": ...}`` for bad input; 503 when the queue is full.
+- ``GET /api/jobs/{id}``: state, stage, progress, error, file kinds.
+- ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
+  ``viewer`` (the page shown in the frame).
+- ``GET /api/health``: job counts.
+
+Uploads are stored under the server's temporary folder as ``<job id>/music<.ext>``: the
+user's file name only picks the extension from a fixed list and never reaches the file
+system. Size is checked while streaming, before anything is kept.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from starlette.datastructures import UploadFile
+
+from troupe.errors import TroupeError
+from troupe.serve.jobs import Job, JobQueue, QueueFull
+
+#: Audio the upload accepts (by extension; the content is checked when the job runs).
+AUDIO_SUFFIXES = (".wav", ".mp3", ".ogg", ".flac")
+#: Downloadable results: kind -> (file name in the job folder, media type).
+RESULTS = {
+    "mp4": ("dance.mp4", "video/mp4"),
+    "bvh": ("dance.bvh", "application/octet-stream"),
+    "glb": ("dance.glb", "model/gltf-binary"),
+    "npz": ("dance.npz", "application/octet-stream"),
+    "viewer": ("viewer.html", "text/html; charset=utf-8"),
+}
+_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+_CHUNK = 1 << 16
+
+
+@dataclass(frozen=True)
+class ServeSettings:
+    """Limits and resources of one server (the ``troupe serve`` flags)."""
+
+    checkpoint: str | None = None
+    workers: int = 1  # jobs that run at once
+    max_waiting: int = 8  # jobs that may wait; more are refused (HTTP 503)
+    max_upload_mb: float = 50.0
+    keep_minutes: float = 60.0  # results are deleted this long after their job ends
+    max_dancers: int = 64
+    max_seconds: float = 120.0
+    default_seconds: float = 20.0  # built-in track length, and the form's default duration
+    video_size: tuple[int, int] = (640, 360)
+    root: str | None = None  # folder for jobs; None: a fresh temporary folder
+
+
+class BadRequest(Exception):
+    def __init__(self, message: str, status: int = 400):
+        super().__init__(message)
+        self.status = status
+
+
+def _form_int(form, name: str, default: int, lo: int, hi: int) -> int:
+    raw = str(form.get(name) or "").strip()
+    if not raw:
+        return default
+    try:
+        value = int(raw)
+    except ValueError:
+        raise BadRequest(f"{name} must be a whole number, got {raw[:20]!r}") from None
+    if not lo <= value <= hi:
+        raise BadRequest(f"{name} must be between {lo} and {hi}, got {value}")
+    return value
+
+
+def _form_seconds(form, name: str, hi: float) -> float | None:
+    raw = str(form.get(name) or "").strip()
+    if not raw:
+        return None
+    try:
+        value = float(raw)
+    except ValueError:
+        raise BadRequest(f"{name} must be a number of seconds, got {raw[:20]!r}") from None
+    if not (math.isfinite(value) and 0 < value <= hi):
+        raise BadRequest(f"{name} must be between 0 and {hi:g} seconds, got {raw[:20]}")
+    return value
+
+
+async def _store_upload(upload: UploadFile, path: Path, limit_bytes: int, what: str) -> None:
+    """Stream ``upload`` to ``path``; BadRequest (413) as soon as it passes ``limit_bytes``."""
+    size = 0
+    with open(path, "wb") as fh:
+        while chunk := await upload.read(_CHUNK):
+            size += len(chunk)
+            if size > limit_bytes:
+                raise BadRequest(f"the {what} is larger than the limit of {limit_bytes / 2**20:g} MB", 413)
+            fh.write(chunk)
+    if size == 0:
+        raise BadRequest(f"the {what} is empty")
+
+
+def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI:
+    """The application. ``generator``: a :class:`DanceGenerator` (default: from ``settings.checkpoint``)."""
+    from troupe.data.music_synth import STYLES
+    from troupe.generate import DanceGenerator
+    from troupe.serve.pipeline import run_job
+    from troupe.start_positions import FORMATIONS, load_start_file
+
+    settings = settings or ServeSettings()
+    gen = generator or DanceGenerator.from_checkpoint(settings.checkpoint)
+    root = Path(settings.root) if settings.root else Path(tempfile.mkdtemp(prefix="troupe-serve-"))
+    root.mkdir(parents=True, exist_ok=True)
+    jobs = JobQueue(lambda job: run_job(job, gen, settings), root, workers=settings.workers,
+                    max_waiting=settings.max_waiting, keep_seconds=settings.keep_minutes * 60)
+    app = FastAPI(title="troupe", docs_url=None, redoc_url=None, openapi_url=None)
+    app.state.jobs, app.state.settings, app.state.root = jobs, settings, root
+    app.router.add_event_handler("shutdown", jobs.close)
+    page = resources.files("troupe.serve").joinpath("page.html").read_text(encoding="utf-8")
+    config = {"max_dancers": settings.max_dancers, "max_seconds": settings.max_seconds,
+              "default_seconds": settings.default_seconds, "max_upload_mb": settings.max_upload_mb,
+              "styles": list(STYLES), "formations": list(FORMATIONS), "audio": list(AUDIO_SUFFIXES),
+              "checkpoint": gen.checkpoint_name}
+
+    def error(message: str, status: int = 400) -> JSONResponse:
+        return JSONResponse({"error": message}, status_code=status)
+
+    @app.get("/", response_class=HTMLResponse)
+    def index() -> HTMLResponse:
+        return HTMLResponse(page.replace("/*CONFIG*/{}", json.dumps(config)))
+
+    @app.get("/api/config")
+    def get_config() -> dict:
+        return config
+
+    @app.get("/api/health")
+    def health() -> dict:
+        return {"ok": True, "jobs": jobs.counts()}
+
+    @app.post("/api/jobs")
+    async def post_job(request: Request) -> JSONResponse:
+        limit = int(settings.max_upload_mb * 2**20)
+        try:
+            form = await request.form(max_files=2, max_fields=20, max_part_size=limit + 1024)
+        except Exception as exc:  # noqa: BLE001 - malformed multipart bodies raise several types
+            return error(f"not a valid form upload ({type(exc).__name__})")
+        job = None
+        try:
+            builtin = str(form.get("builtin") or "").strip()
+            music = form.get("music")
+            has_music = isinstance(music, UploadFile) and bool(music.filename)
+            if builtin and builtin not in STYLES:
+                raise BadRequest(f"unknown built-in track {builtin[:20]!r}; choose from {', '.join(STYLES)}")
+            if not builtin and not has_music:
+                raise BadRequest("choose a song to upload or a built-in track")
+            formation = str(form.get("formation") or "").strip() or None
+            if formation is not None and formation not in FORMATIONS:
+                raise BadRequest(f"unknown formation {formation[:20]!r}; choose from {', '.join(FORMATIONS)}")
+            params = {"dancers": _form_int(form, "dancers", 8, 1, settings.max_dancers),
+                      "seed": _form_int(form, "seed", 0, 0, 2**31 - 1),
+                      "duration": _form_seconds(form, "duration", settings.max_seconds),
+                      "formation": formation, "builtin": builtin or None}
+            job = jobs.new_job(params)
+            if not builtin:
+                suffix = Path(str(music.filename or "")).suffix.lower()
+                if suffix not in AUDIO_SUFFIXES:
+                    raise BadRequest(f"upload a {', '.join(s[1:] for s in AUDIO_SUFFIXES)} file, "
+                                     f"not {suffix[:10] or 'a file without extension'}")
+                job.params["music"] = f"music{suffix}"
+                job.info["song"] = Path(str(music.filename)).name[:80]
+                await _store_upload(music, job.folder / job.params["music"], limit, "song")
+            start = form.get("start")
+            if isinstance(start, UploadFile) and start.filename:
+                await _store_upload(start, job.folder / "start.json", 1 << 20, "start-positions file")
+                try:
+                    pos = load_start_file(job.folder / "start.json", params["dancers"])
+                except TroupeError as exc:
+                    raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
+                job.params["start"] = pos.tolist()
+                job.params["formation"] = None
+            jobs.submit(job)
+        except BadRequest as exc:
+            if job is not None:
+                jobs.discard(job)
+            return error(str(exc), exc.status)
+        except QueueFull as exc:
+            return error(str(exc), 503)
+        finally:
+            await form.close()
+        return JSONResponse({"id": job.id, **job.public(jobs.position(job))}, status_code=202)
+
+    def find(job_id: str) -> Job | None:
+        return jobs.get(job_id) if _JOB_ID.match(job_id) else None
+
+    @app.get("/api/jobs/{job_id}")
+    def get_job(job_id: str) -> JSONResponse:
+        job = find(job_id)
+        if job is None:
+            return error("no such job (results are kept for a limited time)", 404)
+        return JSONResponse(job.public(jobs.position(job)))
+
+    @app.api_route("/api/jobs/{job_id}/files/{kind}", methods=["GET", "HEAD"])
+    def get_file(job_id: str, kind: str):
+        job = find(job_id)
+        if job is None or kind not in RESULTS or kind not in job.files:
+            return error("no such file", 404)
+        name, media = RESULTS[kind]
+        if kind == "viewer":
+            return FileResponse(job.folder / name, media_type=media)
+        return FileResponse(job.folder / name, media_type=media, filename=f"troupe-{job.id[:8]}-{name}")
+
+    return app

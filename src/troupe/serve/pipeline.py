@@ -1,0 +1,61 @@
+"""What one web job does: music -> dance -> video, BVH, glTF, .npz and the viewer page.
+
+Every file goes into the job's own folder under a fixed name (see ``RESULTS`` in
+:mod:`troupe.serve.app`); progress is reported to the job as it goes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from troupe.errors import TroupeError
+from troupe.serve.jobs import Job
+
+# Shares of the progress bar: generation, then the video, then the exports and the viewer.
+_GENERATE, _RENDER = 0.45, 0.40
+
+
+def run_job(job: Job, gen, settings) -> None:
+    """Run ``job`` with DanceGenerator ``gen`` under ``settings`` (a ServeSettings)."""
+    from troupe.data import music_synth
+    from troupe.export import export
+    from troupe.render import render_video
+    from troupe.viewer import write_viewer
+
+    p, folder = job.params, job.folder
+    if p.get("builtin"):
+        job.update("making the built-in track", 0.01)
+        seconds = p["duration"] or settings.default_seconds
+        track = music_synth.synthesize(p["builtin"], seconds, seed=p["seed"])
+        music = music_synth.write_wav(track, folder / "music.wav")
+        job.info["song"] = f"built-in {track.style} track, {track.tempo_bpm:.0f} BPM"
+    else:
+        music = folder / p["music"]
+    job.update("reading the music", 0.02)
+    start = None if p.get("start") is None else np.asarray(p["start"], np.float32)
+    try:
+        dance = gen.generate(music, dancers=p["dancers"], seed=p["seed"], duration=p["duration"],
+                             formation_name=p.get("formation"), start=start, max_dancers=settings.max_dancers,
+                             max_seconds=settings.max_seconds,
+                             on_progress=lambda f: job.update("generating the dance", 0.03 + (_GENERATE - 0.03) * f))
+    except TroupeError as exc:  # name the user's file, not the server's copy; the page has no flags
+        text = str(exc).replace(str(music), job.info.get("song", "the song"))
+        raise TroupeError(text.replace("--duration", "Seconds").replace("--max-seconds", "the server's limit")) \
+            from None
+    job.info.update(dancers=dance.num_dancers, seconds=round(dance.duration_s, 2))
+    dance.save(folder / "dance.npz")
+    job.files["npz"] = "dance.npz"
+    width, height = settings.video_size
+    render_video(dance.joints, folder / "dance.mp4", fps=dance.fps, music_path=music, width=width, height=height,
+                 progress=False, title=f"troupe: {dance.num_dancers} dancers",
+                 on_progress=lambda f: job.update("rendering the video", _GENERATE + _RENDER * f))
+    job.files["mp4"] = "dance.mp4"
+    job.update("writing BVH and glTF", _GENERATE + _RENDER)
+    export(dance, "bvh", folder / "dance.bvh", one_file=True, overwrite=True)
+    job.files["bvh"] = "dance.bvh"
+    export(dance, "gltf", folder / "dance.glb", overwrite=True)
+    job.files["glb"] = "dance.glb"
+    job.update("writing the viewer", 0.95)
+    write_viewer(dance.joints, folder / "viewer.html", fps=dance.fps, music_path=music,
+                 title=f"troupe: {dance.num_dancers} dancers")
+    job.files["viewer"] = "viewer.html"
