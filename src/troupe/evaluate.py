@@ -7,7 +7,7 @@ the layout of the PDVAE paper's Table 1; the reference's train split scored agai
 is reported too, as the floor: what real data of the same kind scores.
 
 Per dancer: kinetic and geometric features (FID_k, FID_g, Div_k = GenDiv, Div_g), beat alignment
-(MMC = GCD's variant, BAS = Bailando's, BAS_fact = FACT's) and PFC. Per group: GMR, GMC and TIF.
+(MMC = GCD's variant, BAS = Bailando's, BAS_fact = FACT's), PFC and foot skate. Per group: GMR, GMC and TIF.
 Scores of a group are means over its dancers; set scores are means over groups (groups where a
 score is undefined, e.g. GMC of a single dancer or BAS without music, are left out).
 """
@@ -38,11 +38,12 @@ log = logging.getLogger(__name__)
 #: Table columns: (result key, heading, which way is better).
 COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("fid_k", "FID_k", "low"), ("fid_g", "FID_g", "low"), ("div_k", "Div_k", "real"), ("div_g", "Div_g", "real"),
-    ("mmc", "MMC", "high"), ("bas", "BAS", "high"), ("pfc", "PFC", "low"), ("gmr", "GMR", "low"),
+    ("mmc", "MMC", "high"), ("bas", "BAS", "high"), ("pfc", "PFC", "low"), ("skate", "Skate", "low"),
+    ("gmr", "GMR", "low"),
     ("gmc", "GMC", "high"), ("tif", "TIF", "low"),
 )
 #: Per-group scores, averaged over groups.
-GROUP_SCORES: tuple[str, ...] = ("mmc", "bas", "bas_fact", "pfc", "gmc", "tif")
+GROUP_SCORES: tuple[str, ...] = ("mmc", "bas", "bas_fact", "pfc", "skate", "gmc", "tif")
 MIN_FRAMES = 3
 
 
@@ -166,7 +167,9 @@ def group_scores(group: Group, frame_features: np.ndarray) -> dict[str, float]:
         beat_scores = {"mmc": float(np.mean(M.beat_align_gcd(j, beats, fps))),
                        "bas": float(np.mean(M.beat_align_bailando(j, beats, fps))),
                        "bas_fact": float(np.mean(M.beat_align_fact(j, beats, fps)))}
-    return {**beat_scores, "pfc": float(np.mean(M.pfc(j, fps))), "gmc": M.gmc_from_features(frame_features, fps),
+    skate = M.foot_skate(j, fps)
+    return {**beat_scores, "pfc": float(np.mean(M.pfc(j, fps))),
+            "skate": float(np.nanmean(skate)) if np.isfinite(skate).any() else float("nan"), "gmc": M.gmc_from_features(frame_features, fps),
             "tif": M.tif(j)}
 
 

@@ -33,10 +33,11 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
-from troupe import __version__, audio, skeleton
+from troupe import __version__, audio, footlock, skeleton
 from troupe.choreography import Choreography, file_sha256
 from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
+from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features, wrap_cycles
@@ -187,7 +188,9 @@ class DanceGenerator:
                  formation_name: str | None = None, start: np.ndarray | None = None, batch: int = 64,
                  progress: bool = False, max_dancers: int = MAX_DANCERS,
                  max_seconds: float = MAX_MUSIC_SECONDS,
-                 on_progress: Callable[[float], None] | None = None) -> Choreography:
+                 on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
+                 keyframes: Keyframes | None = None, formations: list[str] | None = None,
+                 every: float | str = 8.0) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -199,6 +202,11 @@ class DanceGenerator:
                 neither: sampled from the checkpoint's start-position mixture (else a grid).
             batch: dancers decoded at once (bounds memory).
             on_progress: called with the fraction of windows done (0..1) after each window.
+            foot_lock: hold each foot while it is in contact (:mod:`troupe.footlock`).
+            keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
+                keyframe's positions are the start positions.
+            formations / every: named formations in turn, changing every ``every`` seconds or, with
+                ``every="sections"``, on the music's section changes (builds the keyframes).
             max_dancers / max_seconds: limits that keep a typo from asking for a week of
                 compute (defaults in :mod:`troupe.constants`); raise them to go further.
         """
@@ -224,9 +232,26 @@ class DanceGenerator:
         if total / self.cfg.fps > max_seconds:
             raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
                               f"or raise the limit with --max-seconds")
+        if formations:
+            if every == "sections":
+                times = section_times(feats.features[:total], self.cfg.fps)
+            elif isinstance(every, (int, float)) and np.isfinite(every) and every > 0:
+                times = list(np.arange(0.0, total / self.cfg.fps, float(every)))
+            else:
+                raise TroupeError(f"--every must be a positive number of seconds or 'sections', got {every!r}")
+            keyframes = formation_keyframes(list(formations), dancers, times, total / self.cfg.fps)
+        if keyframes is not None:
+            if keyframes.num_dancers != dancers:
+                raise TroupeError(f"the keyframes list {keyframes.num_dancers} dancers but --dancers is {dancers}")
+            start, formation_name = keyframes.positions[0], None
         pos0 = self._start_positions(dancers, seed, formation_name, start)
-        poses, root = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress)
-        joints, root = separate_bodies(skeleton.smpl_to_joints(poses, root), root)
+        poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
+                                            keyframes)
+        joints = skeleton.smpl_to_joints(poses, root)
+        if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
+            poses, root = footlock.foot_lock(poses, root, footlock.detect_contacts(contacts, joints, self.cfg.fps))
+            joints = skeleton.smpl_to_joints(poses, root)
+        joints, root = separate_bodies(joints, root)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
     # ------------------------------------------------------------------ internals
@@ -243,7 +268,7 @@ class DanceGenerator:
 
     @torch.no_grad()
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
-               on_progress: Callable[[float], None] | None = None):
+               on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -257,11 +282,12 @@ class DanceGenerator:
         eps_s = torch.randn(n, self.cfg.phase_channels, generator=g)
 
         rot6d = np.zeros((n, frames, skeleton.NUM_JOINTS * 6), np.float32)
+        contacts = np.zeros((n, frames, len(skeleton.FOOT_JOINTS)), np.float32)
         height = np.zeros((n, frames), np.float32)
         vel = np.zeros((n, frames, 2), np.float32)
         root_xz = np.zeros((n, frames, 2), np.float32)
         root_xz[:, 0] = pos0
-        rot_slice = model.layout.slices["rot6d"]
+        rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         prev: tuple[PhaseParams, int] | None = None
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
@@ -287,6 +313,7 @@ class DanceGenerator:
                     raw = model.motion_norm.denormalize(local)[0]
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
+                    contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
                     height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
                     vel[chunk, s:s + w] += (v[0] * wt).numpy()
                     win_xz[chunk] = integrate(torch.from_numpy(start_xz[chunk]), v[0], self.cfg.fps).numpy()
@@ -299,10 +326,16 @@ class DanceGenerator:
             if on_progress is not None:
                 on_progress((wi + 1) / len(starts))
         bar.close()
-        root_xz = resolve_collisions(root_xz[:, :total])
+        root_xz = root_xz[:, :total]
+        if keys is not None:
+            root_xz = follow_paths(root_xz, keys, self.cfg.fps)
+        root_xz = resolve_collisions(root_xz)
         aa = skeleton.sixd_to_axis_angle(torch.from_numpy(rot6d[:, :total]).reshape(n, total, -1, 6))
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
-        return aa.reshape(n, total, -1).numpy(), root.astype(np.float32)
+        poses = aa.reshape(n, total, -1).numpy()
+        if keys is not None:
+            poses = follow_facing(poses, keys, self.cfg.fps)
+        return poses, root.astype(np.float32), contacts[:, :total]
 
     def _shift(self, prior: PhaseParams, prev, s: int, eps_s: torch.Tensor, w: int) -> torch.Tensor:
         """Phase shifts (n, d): the prior's sample for the first window, then continuity.

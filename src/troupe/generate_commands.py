@@ -14,12 +14,17 @@ def cmd_generate(args: argparse.Namespace) -> None:
     from troupe.start_positions import load_start_file
 
     check_output_path(args.out, overwrite=args.overwrite)  # fail before the long work, not after
+    from troupe.keyframes import load_keyframes
+
     start = load_start_file(args.start, args.dancers) if args.start else None
+    keys = load_keyframes(args.keyframes, args.dancers) if args.keyframes else None
     t0 = time.perf_counter()
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     dance = gen.generate(args.music, dancers=args.dancers, seed=args.seed, duration=args.duration,
                          formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
-                         max_dancers=args.max_dancers, max_seconds=args.max_seconds)
+                         max_dancers=args.max_dancers, max_seconds=args.max_seconds,
+                         foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
+                         every=args.every)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -57,6 +62,21 @@ def cmd_demo(args: argparse.Namespace) -> None:
     print(f"wrote {video} and {dance_path} in {time.perf_counter() - t0:.0f} s")
 
 
+def _formation_list(text: str) -> list[str]:
+    from troupe.start_positions import FORMATIONS
+
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in names if t not in FORMATIONS]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(f"expected names from {', '.join(FORMATIONS)} separated by commas, "
+                                         f"got {text!r}")
+    return names
+
+
+def _every(text: str) -> float | str:
+    return "sections" if text == "sections" else seconds(text)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
@@ -73,6 +93,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--formation", choices=FORMATIONS,
                        help="start formation (default: sampled from the training data's start positions)")
     where.add_argument("--start", metavar="FILE.json", help="start positions: a JSON list of [x, z] metres")
+    where.add_argument("--keyframes", metavar="FILE.json",
+                       help='positions over time: {"keyframes": [{"time": s, "positions": [[x, z], ...]}, ...]}')
+    where.add_argument("--formations", type=_formation_list, metavar="NAME,NAME,...",
+                       help=f"named formations in turn ({', '.join(FORMATIONS)}), changing --every")
+    p.add_argument("--every", type=_every, default=8.0, metavar="SECONDS|sections",
+                   help="with --formations: change every SECONDS (default 8) or on the music's section changes")
+    p.add_argument("--no-foot-lock", action="store_true", help="leave sliding feet as the model made them")
     p.add_argument("--batch", type=positive_int, default=64, help="dancers decoded at once (default 64)")
     p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,
                    help=f"refuse more dancers than this (default {MAX_DANCERS})")

@@ -62,3 +62,38 @@ def pfc(joints: np.ndarray, fps: int) -> np.ndarray:
 
     score = min_speed(skeleton.LEFT_FOOT_JOINTS) * min_speed(skeleton.RIGHT_FOOT_JOINTS) * acc_norm
     return PFC_SCALE * score.mean(axis=1)
+
+
+def foot_skate(joints: np.ndarray, fps: int, contact_height: float | None = None) -> np.ndarray:
+    """Foot skate of each dancer: the mean horizontal speed of a foot while it is in contact.
+
+    A foot joint (:data:`troupe.skeleton.FOOT_JOINTS`: both ankles and both toes) is in
+    contact from frame k to k+1 when it is below ``contact_height`` above the floor (y = 0)
+    at both frames; the default is the motion layout's contact height (0.1 m), the same
+    threshold the model's contact labels use. No speed test: a foot that slides while down
+    is exactly what is measured. The value is the mean, over every such (joint, k), of the
+    horizontal displacement from k to k+1, in centimetres per frame at ``fps`` (so, like
+    PFC, it compares only at one frame rate; 1 cm/frame is 0.3 m/s at 30 fps).
+
+    Args:
+        joints: world joint positions (n, t, 24, 3) or (t, 24, 3), metres, y up, t >= 2.
+        fps: frames per second (recorded for the unit; the value is per frame).
+
+    Returns:
+        float64 (n,) cm/frame >= 0; NaN for a dancer whose feet never touch the floor.
+    """
+    from troupe.motion import MotionLayout
+
+    height = MotionLayout.contact_height if contact_height is None else float(contact_height)
+    p = np.asarray(joints, dtype=np.float64)
+    if p.ndim == 3:
+        p = p[None]
+    if p.ndim != 4 or p.shape[-2:] != (skeleton.NUM_JOINTS, 3) or p.shape[1] < 2 or int(fps) < 1:
+        raise ValueError(f"joints must be (n, t >= 2, 24, 3) or (t, 24, 3) at fps >= 1, got {np.shape(joints)}")
+    feet = p[:, :, list(skeleton.FOOT_JOINTS)]  # (n, t, 4, 3)
+    down = (feet[:, 1:, :, UP] < height) & (feet[:, :-1, :, UP] < height)  # (n, t-1, 4)
+    step = np.linalg.norm(np.diff(feet[..., list(HORIZONTAL)], axis=1), axis=-1)  # (n, t-1, 4) m/frame
+    count = down.sum(axis=(1, 2))
+    total = np.where(down, step, 0.0).sum(axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, 100.0 * total / np.maximum(count, 1), np.nan)

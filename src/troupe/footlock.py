@@ -1,0 +1,233 @@
+"""Foot locking: planted feet stay where they were put down.
+
+Dimension legend: ``n`` dancers, ``t`` frames; poses are SMPL axis-angle (n, t, 72), the root
+translation (n, t, 3) metres, contacts (n, t, 2) booleans per leg (left, right).
+
+For each leg and each stretch of frames in contact, the ankle's world position is held at the
+stretch's mean; over :data:`BLEND_FRAMES` frames before and after, the held point is blended
+in and out with a smoothstep. Then, per frame:
+
+1. the pelvis is lowered where a held ankle is out of the leg's reach (the drop is spread
+   over neighbouring frames), so the root height agrees with the planted feet;
+2. two-bone IK on the SMPL leg chain (hip -> knee -> ankle) puts the ankle on its target:
+   the knee stays in the plane of the hip, the target and the original knee (so it bends
+   the same way), the bone lengths are kept exactly, and the ankle keeps its world
+   orientation, so the foot does not turn.
+
+Nothing else of the pose changes: only the hip, knee and ankle rotations of a leg that is
+locked (or blending) at that frame, and the root height where a drop is needed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+from troupe import skeleton
+
+#: (hip, knee, ankle, toe) joint indices of the left and the right leg.
+LEGS: tuple[tuple[int, int, int, int], ...] = ((1, 4, 7, 10), (2, 5, 8, 11))
+#: Frames over which a lock blends in before a contact and out after it.
+BLEND_FRAMES = 4
+#: Shortest contact (frames) that is locked; shorter flickers are left alone.
+MIN_CONTACT_FRAMES = 2
+#: Largest pelvis drop (m) used to reach a held foot.
+MAX_DROP_M = 0.15
+_REACH = 0.999  # the leg is never fully straightened (IK is singular there)
+
+
+def leg_contacts(foot_contacts: np.ndarray) -> np.ndarray:
+    """Per-leg contact (n, t, 2) bool from per-joint contacts (n, t, 4) in the order of
+    :data:`troupe.skeleton.FOOT_JOINTS` (l_ankle, r_ankle, l_foot, r_foot): a leg is in
+    contact when its ankle or its toe is."""
+    c = np.asarray(foot_contacts) > 0.5
+    order = {j: i for i, j in enumerate(skeleton.FOOT_JOINTS)}
+    return np.stack([c[..., order[a]] | c[..., order[f]] for _, _, a, f in LEGS], axis=-1)
+
+
+def detect_contacts(predicted: np.ndarray, joints: np.ndarray, fps: int, threshold: float = 0.5) -> np.ndarray:
+    """Per-leg contact (n, t, 2) bool of a generated dance.
+
+    A foot joint is in contact where the model predicts it (``predicted`` (n, t, 4) >= ``threshold``,
+    in the order of :data:`troupe.skeleton.FOOT_JOINTS`) or where the generated motion itself passes
+    the test that made the training labels (:meth:`troupe.motion.MotionLayout.foot_contacts`: below
+    the contact height and slower than the contact speed). The second half catches what an
+    under-confident model misses (a small model regresses the 0/1 labels towards their mean).
+    """
+    from troupe.motion import MotionLayout
+
+    layout = MotionLayout(fps=int(fps))
+    with torch.no_grad():
+        moving = layout.foot_contacts(torch.as_tensor(np.asarray(joints, np.float32))).numpy()
+    return leg_contacts(np.maximum(np.asarray(predicted) >= threshold, moving > 0.5).astype(np.float32))
+
+
+def _drop_short(c: np.ndarray, min_len: int) -> np.ndarray:
+    """``c`` (m, t) bool without runs of True shorter than ``min_len``."""
+    out = c.copy()
+    for row in range(c.shape[0]):
+        x = np.concatenate(([False], c[row], [False])).astype(np.int8)
+        edges = np.flatnonzero(np.diff(x))
+        for s, e in zip(edges[::2], edges[1::2]):
+            if e - s < min_len:
+                out[row, s:e] = False
+    return out
+
+
+def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRAMES,
+                 min_len: int = MIN_CONTACT_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+    """Held ankle positions and their weights.
+
+    Args:
+        ankles: world ankle positions (m, t, 3), one row per leg of a dancer.
+        contact: (m, t) bool.
+
+    Returns:
+        (targets (m, t, 3), weight (m, t) in [0, 1]): inside a contact the target is the
+        contact's mean position with weight 1; ``blend`` frames either side keep the nearest
+        contact's target with a smoothstep weight; elsewhere weight 0.
+    """
+    m, t = contact.shape
+    c = _drop_short(np.asarray(contact, bool), min_len)
+    starts = c & ~np.concatenate((np.zeros((m, 1), bool), c[:, :-1]), axis=1)
+    label = np.cumsum(starts, axis=1) * c  # 1, 2, ... per contact of a row; 0 outside
+    key = (np.arange(m)[:, None] * (t + 1) + label)[c]
+    size = np.bincount(key, minlength=m * (t + 1)).astype(np.float64)
+    held = np.zeros((m * (t + 1), 3))
+    for k in range(3):
+        held[:, k] = np.bincount(key, weights=ankles[..., k][c], minlength=m * (t + 1))
+    held /= np.maximum(size, 1)[:, None]
+    # the nearest contact frame before and after every frame
+    idx = np.broadcast_to(np.arange(t), (m, t))
+    prev = np.maximum.accumulate(np.where(c, idx, -10 * t), axis=1)
+    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(c, idx, 11 * t), 1), axis=1), 1)
+    use_prev = (idx - prev) <= (nxt - idx)
+    near = np.where(use_prev, prev, nxt)
+    dist = np.abs(idx - near)
+    x = np.clip(1.0 - dist / (blend + 1.0), 0.0, 1.0)
+    weight = np.where(dist == 0, 1.0, x * x * (3 - 2 * x))
+    near = np.clip(near, 0, t - 1)
+    near_label = np.take_along_axis(label, near, axis=1)
+    weight = np.where(near_label > 0, weight, 0.0)
+    targets = held[np.arange(m)[:, None] * (t + 1) + near_label]
+    return targets.astype(np.float32), weight.astype(np.float32)
+
+
+def _rotation_between(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Smallest rotations (..., 3, 3) taking directions ``u`` to ``v`` (..., 3)."""
+    u = u / u.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    v = v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    axis = torch.cross(u, v, dim=-1)
+    sin = axis.norm(dim=-1, keepdim=True)
+    cos = (u * v).sum(-1, keepdim=True).clamp(-1.0, 1.0)
+    angle = torch.atan2(sin, cos)
+    # antiparallel: any axis perpendicular to u
+    other = torch.where(u[..., :1].abs() < 0.9, torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.0, 1.0, 0.0]))
+    fallback = torch.cross(u, other.expand_as(u), dim=-1)
+    axis = torch.where(sin > 1e-7, axis / sin.clamp_min(1e-12), fallback / fallback.norm(dim=-1, keepdim=True))
+    axis = torch.where((sin <= 1e-7) & (cos > 0), torch.zeros_like(axis), axis)
+    return skeleton.axis_angle_to_matrix(axis * angle)
+
+
+def _reach_drop(hips: np.ndarray, targets: np.ndarray, weight: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Pelvis drop (n, t) >= 0 so that every weighted target is within ``reach`` of its hip.
+
+    ``hips``, ``targets`` (n, t, 2, 3); ``weight`` (n, t, 2); ``reach`` (2,) metres per leg."""
+    v = targets - hips  # (n, t, 2, 3); lowering the hip by dy adds dy to v_y
+    r = reach * _REACH
+    sq = (v ** 2).sum(-1)
+    disc = v[..., 1] ** 2 - (sq - r ** 2)
+    dy = -v[..., 1] - np.sqrt(np.maximum(disc, 0.0))
+    need = (sq > r ** 2) & (weight > 0)
+    dy = np.where(need, np.where(disc >= 0, dy, -v[..., 1]), 0.0)
+    drop = np.clip(dy, 0.0, MAX_DROP_M).max(-1)  # (n, t)
+    return gaussian_filter1d(maximum_filter1d(drop, size=5, axis=1), sigma=1.5, axis=1)
+
+
+def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg: tuple[int, int, int, int],
+                target: torch.Tensor) -> torch.Tensor:
+    """Local rotations with one leg solved so its ankle reaches ``target``.
+
+    Args:
+        rot: local rotation matrices (..., 24, 3, 3); glob: their global rotations; joints:
+            world joint positions (..., 24, 3) from the same FK.
+        leg: (hip, knee, ankle, toe) indices.
+        target: ankle targets (..., 3), metres.
+
+    Returns:
+        A copy of ``rot`` with the hip, knee and ankle rotations of ``leg`` changed; the
+        ankle keeps its world orientation. Unreachable targets are approached along the
+        hip-target line as far as the leg reaches.
+    """
+    hip, knee, ankle, _ = leg
+    h, k, a = joints[..., hip, :], joints[..., knee, :], joints[..., ankle, :]
+    l1, l2 = (k - h).norm(dim=-1, keepdim=True), (a - k).norm(dim=-1, keepdim=True)
+    to_t = target - h
+    dist = to_t.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    u = to_t / dist
+    d = dist.clamp((l1 - l2).abs() + 1e-4, (l1 + l2) * _REACH)
+    pole = (k - h) - ((k - h) * u).sum(-1, keepdim=True) * u
+    forward = glob[..., hip, :, 2]  # the hip's local z (forward) in world coordinates
+    pole = torch.where(pole.norm(dim=-1, keepdim=True) > 1e-5, pole, forward)
+    pole = pole - (pole * u).sum(-1, keepdim=True) * u
+    pole = pole / pole.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    along = (l1 ** 2 + d ** 2 - l2 ** 2) / (2 * d)
+    up = (l1 ** 2 - along ** 2).clamp_min(0.0).sqrt()
+    new_knee = h + along * u + up * pole
+    new_ankle = h + d * u
+    r1 = _rotation_between(k - h, new_knee - h)
+    r2 = _rotation_between(torch.einsum("...ab,...b->...a", r1, a - k), new_ankle - new_knee)
+    g_hip = r1 @ glob[..., hip, :, :]
+    g_knee = r2 @ r1 @ glob[..., knee, :, :]
+    out = rot.clone()
+    parent = glob[..., skeleton.PARENTS[hip], :, :]
+    out[..., hip, :, :] = parent.transpose(-1, -2) @ g_hip
+    out[..., knee, :, :] = g_hip.transpose(-1, -2) @ g_knee
+    out[..., ankle, :, :] = g_knee.transpose(-1, -2) @ glob[..., ankle, :, :]
+    return out
+
+
+def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
+              blend: int = BLEND_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+    """Hold planted feet (module docstring).
+
+    Args:
+        smpl_poses: (n, t, 72) axis-angle; root_trans: (n, t, 3) metres.
+        contact: per-leg contact (n, t, 2) bool (see :func:`leg_contacts`).
+
+    Returns:
+        (smpl_poses, root_trans) float32 copies with the locked legs solved.
+    """
+    poses = np.asarray(smpl_poses, np.float32)
+    root = np.array(root_trans, np.float32)
+    n, t = poses.shape[:2]
+    rot = skeleton.axis_angle_to_matrix(torch.from_numpy(poses).reshape(n, t, skeleton.NUM_JOINTS, 3))
+    with torch.no_grad():
+        joints, _ = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
+    ankle_idx = [leg[2] for leg in LEGS]
+    ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
+    flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
+                                  np.asarray(contact, bool).transpose(0, 2, 1).reshape(n * 2, t), blend)
+    held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
+    weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
+    if not weight.any():
+        return poses.copy(), root
+    target = ankles + weight[..., None] * (held - ankles)
+    rest = skeleton.REST_OFFSETS
+    reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
+    root[..., 1] -= _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
+    with torch.no_grad():
+        joints, glob = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
+        solved = rot
+        for i, leg in enumerate(LEGS):
+            mask = torch.from_numpy(weight[..., i] > 0)[..., None, None, None]
+            new = two_bone_ik(solved, glob, joints, leg, torch.from_numpy(target[..., i, :]))
+            solved = torch.where(mask, new, solved)
+        aa = skeleton.matrix_to_axis_angle(solved).numpy()  # (n, t, 24, 3)
+    out = poses.reshape(n, t, skeleton.NUM_JOINTS, 3).copy()
+    for i, (hip, knee, ankle, _) in enumerate(LEGS):  # only the solved joints change, bit for bit elsewhere
+        on = weight[..., i] > 0
+        for j in (hip, knee, ankle):
+            out[..., j, :][on] = aa[..., j, :][on]
+    return out.reshape(n, t, -1), root
