@@ -101,7 +101,7 @@ def colour_graph(pos: np.ndarray, k: int) -> np.ndarray:
     return colour
 
 
-def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, iterations: int = 8) -> np.ndarray:
+def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, iterations: int = 32) -> np.ndarray:
     """Push apart pelvises closer than ``min_distance`` (root paths (n, t, 2), m); returns new paths.
 
     Each iteration finds close pairs per frame with a k-d tree, moves both dancers apart
@@ -132,7 +132,7 @@ def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, 
     return paths.astype(root_xz.dtype)
 
 
-def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 24, step: float = 0.08,
+def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.08,
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 

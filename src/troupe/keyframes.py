@@ -15,7 +15,8 @@ How the dancers follow them (:func:`follow_paths`): the global motion predictor 
 each dancer's own travel as usual; then a correction c_i(t) is added to dancer i's floor
 path so that it equals the keyframe position at every keyframe time. Between two keyframes
 c_i moves from one value to the next with a smoothstep in time (so dancers ease out of a
-keyframe and into the next), and it is held before the first and after the last. The
+keyframe and into the next), and it is held before the first; the last keyframe's position
+is also where each dancer ends (the dance holds the last formation). The
 model's own steps and sways stay on top of the travel. The generator's collision pass then
 keeps dancers clear of each other on the way (it moves pelvises closer than 0.7 m apart,
 smoothly), and the capsule pass removes any remaining body overlap.
@@ -224,7 +225,10 @@ def follow_paths(root_xz: np.ndarray, keys: Keyframes, fps: int) -> np.ndarray:
     if keys.num_dancers != n:
         raise TroupeError(f"the keyframes list {keys.num_dancers} dancers, the dance has {n}")
     at = keyframe_frames(keys, fps, t)
-    correction = keys.positions - np.moveaxis(root_xz[:, at], 1, 0)  # (k, n, 2)
+    positions = keys.positions
+    if at[-1] < t - 1:  # the last keyframe is held to the end (the model's own travel would drift off)
+        at, positions = np.append(at, t - 1), np.concatenate((positions, positions[-1:]))
+    correction = positions - np.moveaxis(root_xz[:, at], 1, 0)  # (k, n, 2)
     return (root_xz + _interpolate(correction, at, t)).astype(root_xz.dtype)
 
 
