@@ -146,6 +146,20 @@ def test_api_generates_from_an_upload_and_serves_every_file(server, song_bytes):
         assert status == 200 and body[at:at + len(head)].lower() == head.lower(), kind
 
 
+def test_api_follows_an_uploaded_keyframes_file(server):
+    base, _ = server
+    keys = {"keyframes": [{"time": 0, "positions": [[-1, 0], [1, 0]]}, {"time": 2, "positions": [[1, 0], [-1, 0]]}]}
+    status, job = request(f"{base}/api/jobs", {"builtin": "latin", "dancers": 2, "duration": 3},
+                          {"keyframes": ("k.json", json.dumps(keys).encode())})
+    assert status == 202, job
+    job = wait_done(base, job["id"])
+    assert job["state"] == "done", job["error"]
+    import io
+
+    dance = np.load(io.BytesIO(request(f"{base}/api/jobs/{job['id']}/files/npz")[1]))
+    np.testing.assert_allclose(dance["root_trans"][:, 60][:, [0, 2]], [[1, 0], [-1, 0]], atol=0.25)
+
+
 BAD_REQUESTS = [
     ("no music", {"dancers": 2}, None, 400, "choose a song"),
     ("unknown style", {"builtin": "polka"}, None, 400, "unknown built-in track"),
@@ -159,6 +173,8 @@ BAD_REQUESTS = [
     ("empty upload", {}, {"music": ("empty.wav", b"")}, 400, "empty"),
     ("bad start file", {"builtin": "house", "dancers": 2}, {"start": ("s.json", b"[[0, 0], [NaN, 1]]")}, 400,
      "start"),
+    ("keyframes for other dancers", {"builtin": "house", "dancers": 3},
+     {"keyframes": ("k.json", b'{"keyframes": [{"time": 0, "positions": [[0, 0]]}]}')}, 400, "lists 1 dancers"),
 ]
 
 

@@ -11,7 +11,7 @@ Routes:
 - ``GET /``: the page (upload, settings, progress, viewer, downloads).
 - ``GET /api/config``: limits, styles and formations the page offers.
 - ``POST /api/jobs``: multipart form (``music`` file or ``builtin`` style, ``dancers``,
-  ``formation``, ``start`` JSON file, ``seed``, ``duration``) -> 202 ``{"id": ...}``; 400 /
+  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``duration``) -> 202 ``{"id": ...}``; 400 /
   413 ``{"error": ...}`` for bad input; 503 when the queue is full.
 - ``GET /api/jobs/{id}``: state, stage, progress, error, file kinds.
 - ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
@@ -119,6 +119,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
     """The application. ``generator``: a :class:`DanceGenerator` (default: from ``settings.checkpoint``)."""
     from troupe.data.music_synth import STYLES
     from troupe.generate import DanceGenerator
+    from troupe.keyframes import load_keyframes
     from troupe.serve.pipeline import run_job
     from troupe.start_positions import FORMATIONS, load_start_file
 
@@ -156,7 +157,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
     async def post_job(request: Request) -> JSONResponse:
         limit = int(settings.max_upload_mb * 2**20)
         try:
-            form = await request.form(max_files=2, max_fields=20, max_part_size=limit + 1024)
+            form = await request.form(max_files=3, max_fields=20, max_part_size=limit + 1024)
         except Exception as exc:  # noqa: BLE001 - malformed multipart bodies raise several types
             return error(f"not a valid form upload ({type(exc).__name__})")
         job = None
@@ -193,6 +194,15 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
                     raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
                 job.params["start"] = pos.tolist()
                 job.params["formation"] = None
+            keys = form.get("keyframes")
+            if isinstance(keys, UploadFile) and keys.filename:
+                await _store_upload(keys, job.folder / "keyframes.json", 1 << 20, "keyframes file")
+                try:
+                    load_keyframes(job.folder / "keyframes.json", params["dancers"])
+                except TroupeError as exc:
+                    raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
+                job.params["keyframes"] = "keyframes.json"
+                job.params["formation"] = job.params["start"] = None
             jobs.submit(job)
         except BadRequest as exc:
             if job is not None:

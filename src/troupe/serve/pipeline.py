@@ -19,6 +19,7 @@ def run_job(job: Job, gen, settings) -> None:
     """Run ``job`` with DanceGenerator ``gen`` under ``settings`` (a ServeSettings)."""
     from troupe.data import music_synth
     from troupe.export import export
+    from troupe.keyframes import load_keyframes
     from troupe.render import render_video
     from troupe.viewer import write_viewer
 
@@ -33,9 +34,11 @@ def run_job(job: Job, gen, settings) -> None:
         music = folder / p["music"]
     job.update("reading the music", 0.02)
     start = None if p.get("start") is None else np.asarray(p["start"], np.float32)
+    keys = load_keyframes(folder / p["keyframes"], p["dancers"]) if p.get("keyframes") else None
     try:
         dance = gen.generate(music, dancers=p["dancers"], seed=p["seed"], duration=p["duration"],
-                             formation_name=p.get("formation"), start=start, max_dancers=settings.max_dancers,
+                             formation_name=p.get("formation"), start=start, keyframes=keys,
+                             max_dancers=settings.max_dancers,
                              max_seconds=settings.max_seconds,
                              on_progress=lambda f: job.update("generating the dance", 0.03 + (_GENERATE - 0.03) * f))
     except TroupeError as exc:  # name the user's file, not the server's copy; the page has no flags
