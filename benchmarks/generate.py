@@ -1,13 +1,18 @@
-"""Benchmark: generation wall time and peak memory against dancers and music length.
+"""Benchmark: generation wall time, model share and peak memory against dancers, music length and precision.
 
-Each configuration (preset, dancers, seconds) runs in a fresh subprocess so its peak
-resident memory (ru_maxrss) is its own. Models have random weights (fitted normalisers
-are not needed for speed). Also measures this machine's fp32 matmul peak and reports the
-fraction of it that generation reaches, from an analytic FLOP count of the decoder and
-global motion predictor per dancer-frame. Writes JSON. Usage:
+Each configuration (preset, precision, dancers, seconds) runs in a fresh subprocess so its peak
+resident memory (ru_maxrss) is its own. Models have random weights (fitted normalisers are not
+needed for speed). Measures this machine's fp32 and bf16 matmul peaks and reports, per run,
+dancer-frames per second end to end, the share of the time in the model's forward passes and
+the GFLOP/s reached there against the peak of the precision used (FLOP account:
+``troupe.bench.flop_account``). Writes JSON. Usage:
 
-    python benchmarks/generate.py [--presets tiny paper] [--dancers 1 10 100 1000] [--seconds 10 60]
-                                  [--max-dancer-frames 2000000] --out benchmarks/results/generate.json
+    python benchmarks/generate.py [--presets tiny paper] [--precisions fp32 bf16] [--dancers 1 10 100 1000]
+                                  [--seconds 10 60] [--max-dancer-frames 2000000] [--compile]
+                                  --out benchmarks/results/generate.json
+
+``--compile`` also times the paper preset with the decoder and global motion predictor under
+``torch.compile`` (the measurement behind not using it by default).
 """
 
 from __future__ import annotations
@@ -17,73 +22,96 @@ import json
 import subprocess
 import sys
 
+import torch
 
 from troupe import __version__, bench
+from troupe.config import preset
+from troupe.generate import bf16_supported
 
 CHILD = r"""
 import json, resource, sys, time
 import numpy as np, torch
 from troupe.audio import MusicFeatures
+from troupe.bench import flop_account
 from troupe.config import preset
 from troupe.generate import DanceGenerator
 from troupe.model.pdvae import PDVAE
-name, n, seconds = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+name, precision, n, seconds, compiled = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5] == "1"
 torch.manual_seed(0)
 cfg = preset(name).model
-gen = DanceGenerator(PDVAE(cfg))
+model = PDVAE(cfg).eval()
+if compiled:
+    model.decoder = torch.compile(model.decoder, dynamic=True)
+    model.global_motion = torch.compile(model.global_motion, dynamic=True)
+gen = DanceGenerator(model)
 t = int(seconds * cfg.fps)
 feats = MusicFeatures(np.random.default_rng(0).standard_normal((t, cfg.music_dim)).astype(np.float32),
                       np.arange(0, t, 15), cfg.fps, 120.0, seconds)
+warm = None
+if compiled:  # compile once on the same shapes, then time
+    t0 = time.perf_counter()
+    gen.generate(feats, dancers=n, seed=0, formation_name="grid", precision=precision)
+    warm = time.perf_counter() - t0
 t0 = time.perf_counter()
-dance = gen.generate(feats, dancers=n, seed=0, formation_name="grid")
+dance = gen.generate(feats, dancers=n, seed=0, formation_name="grid", precision=precision)
 wall = time.perf_counter() - t0
 print(json.dumps({"wall_s": wall, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                  "frames": dance.num_frames}))
+                  "frames": dance.num_frames, "model_s": gen.last_timing["model_s"], "compile_run_s": warm,
+                  "flops": flop_account(cfg, n, dance.num_frames)}))
 """
 
 
-def flops_per_dancer_frame(name: str) -> float:
-    from troupe.config import preset
-
-    return bench.flops_per_dancer_frame(preset(name).model)
+def run_child(name: str, precision: str, n: int, seconds: float, compiled: bool, peaks: dict) -> dict:
+    proc = subprocess.run([sys.executable, "-c", CHILD, name, precision, str(n), str(seconds), str(int(compiled))],
+                          capture_output=True, text=True, check=True)
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    model_gflops = r["flops"]["total_flops"] / r["model_s"] / 1e9
+    row = {"preset": name, "precision": precision, "compiled": compiled, "dancers": n, "seconds": seconds,
+           "wall_s": round(r["wall_s"], 3), "peak_rss_mb": round(r["peak_rss_mb"], 1),
+           "dancer_frames_per_s": round(n * r["frames"] / r["wall_s"], 1),
+           "model_s": round(r["model_s"], 3), "model_share_of_wall": round(r["model_s"] / r["wall_s"], 3),
+           "model_gflops": round(model_gflops, 1), "fraction_of_peak": round(model_gflops / peaks[precision], 3),
+           "flops": r["flops"]}
+    if compiled:
+        row["first_run_with_compilation_s"] = round(r["compile_run_s"], 1)
+    return row
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["tiny", "paper"])
+    parser.add_argument("--precisions", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--dancers", nargs="+", type=int, default=[1, 10, 100, 1000])
     parser.add_argument("--seconds", nargs="+", type=float, default=[10.0, 60.0])
     parser.add_argument("--max-dancer-frames", type=float, default=2e6,
                         help="skip configurations above this many dancer-frames (they are noted as skipped)")
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile (paper, 100 x 10 s)")
     parser.add_argument("--out", default="benchmarks/results/generate.json")
     args = parser.parse_args()
-    peak = bench.matmul_peak_gflops()
+    peaks = {"fp32": bench.matmul_peak_gflops()}
+    if bf16_supported():
+        peaks["bf16"] = bench.matmul_peak_gflops(dtype=torch.bfloat16)
+    precisions = [p for p in args.precisions if p in peaks]
     rows = []
     for name in args.presets:
-        fpdf = flops_per_dancer_frame(name)
-        for seconds in args.seconds:
-            for n in args.dancers:
-                dancer_frames = n * seconds * 30
-                if dancer_frames > args.max_dancer_frames:
-                    rows.append({"preset": name, "dancers": n, "seconds": seconds, "skipped": True})
-                    continue
-                proc = subprocess.run([sys.executable, "-c", CHILD, name, str(n), str(seconds)],
-                                      capture_output=True, text=True, check=True)
-                r = json.loads(proc.stdout.strip().splitlines()[-1])
-                rate = n * r["frames"] / r["wall_s"]
-                rows.append({"preset": name, "dancers": n, "seconds": seconds, "wall_s": round(r["wall_s"], 3),
-                             "peak_rss_mb": round(r["peak_rss_mb"], 1),
-                             "dancer_frames_per_s": round(rate, 1),
-                             "gflops": round(rate * fpdf / 1e9, 2),
-                             "fraction_of_matmul_peak": round(rate * fpdf / 1e9 / peak, 4)})
-                print(json.dumps(rows[-1]), flush=True)
-    out = {"benchmark": "generate", "troupe_version": __version__,
-           "machine": bench.machine_info(),
-           "matmul_peak_fp32_gflops": round(peak, 1),
-           "flops_per_dancer_frame": {p: flops_per_dancer_frame(p) for p in args.presets},
+        for precision in precisions:
+            for seconds in args.seconds:
+                for n in args.dancers:
+                    if n * seconds * 30 > args.max_dancer_frames:
+                        rows.append({"preset": name, "precision": precision, "dancers": n, "seconds": seconds,
+                                     "skipped": True})
+                        continue
+                    rows.append(run_child(name, precision, n, seconds, False, peaks))
+                    print(json.dumps({k: v for k, v in rows[-1].items() if k != "flops"}), flush=True)
+    if args.compile:
+        for precision in precisions:
+            rows.append(run_child("paper", precision, 100, 10.0, True, peaks))
+            print(json.dumps({k: v for k, v in rows[-1].items() if k != "flops"}), flush=True)
+    out = {"benchmark": "generate", "troupe_version": __version__, "machine": bench.machine_info(),
+           "matmul_peak_gflops": {k: round(v, 1) for k, v in peaks.items()},
+           "flops_per_dancer_frame": {p: bench.flops_per_dancer_frame(preset(p).model) for p in args.presets},
            "results": rows}
     bench.write_json(args.out, out)
-    print(json.dumps(out, indent=2))
 
 
 if __name__ == "__main__":

@@ -151,6 +151,36 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
     assert main(["bench", "--checkpoint", str(checkpoint), "--dancers", "1", "3", "--seconds", "3",
                  "--out", str(out)]) == 0
     result = json.loads(out.read_text())
-    assert [r["dancers"] for r in result["results"]] == [1, 3]
-    assert result["matmul_peak_fp32_gflops"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
+    from troupe.generate import bf16_supported
+
+    precisions = ["fp32", "bf16"] if bf16_supported() else ["fp32"]
+    assert [(r["precision"], r["dancers"]) for r in result["results"]] == [(p, n) for p in precisions for n in (1, 3)]
+    assert result["matmul_peak_gflops"]["fp32"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
+    for r in result["results"]:
+        account = r["flops"]
+        assert account["total_flops"] == account["music_flops"] + account["dancer_flops"] > 0
+        assert 0 < r["model_share_of_wall"] <= 1 and r["model_gflops"] > 0
     assert "GFLOP/s" in capsys.readouterr().out
+
+
+def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
+    """The tolerance of --precision bf16, on the shipped (tiny preset) model: every joint within 1 cm
+    of fp32 without foot locking; with it, a mean difference under 5 mm and 99 % of the joints
+    within 5 cm (a contact decision at its height or speed threshold may flip a frame, which moves
+    the held point of that contact)."""
+    from troupe.data import music_synth
+    from troupe.generate import bf16_supported, resolve_precision
+
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 8.0, seed=2), song)
+    gen = DanceGenerator.from_checkpoint()
+    for lock in (False, True):
+        a = gen.generate(song, dancers=6, seed=1, precision="fp32", foot_lock=lock)
+        b = gen.generate(song, dancers=6, seed=1, precision="bf16", foot_lock=lock)
+        assert a.meta["precision"] == "fp32" and b.meta["precision"] == "bf16"
+        diff = np.abs(a.joints - b.joints)
+        if lock:
+            assert diff.mean() < 0.005 and np.percentile(diff, 99) < 0.05
+        else:
+            assert diff.max() < 0.01
+    assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")

@@ -1,8 +1,12 @@
 """``troupe bench``: how fast generation runs on this machine, against the machine's own limit.
 
-Measures the fp32 (and, where supported, bf16) matmul peak, then times generation with a
-checkpoint for a few dancer counts, and reports dancer-frames per second and the fraction of
-the matmul peak reached, from an analytic FLOP count (:func:`flops_per_dancer_frame`).
+Measures the fp32 (and, where the CPU has it, bf16) matmul peak, then times generation with a
+checkpoint (or a preset with random weights) for a few dancer counts in each precision. Each
+row gives dancer-frames per second end to end, the share of the time spent in the model's
+forward passes, and the GFLOP/s reached there against the peak of the precision it ran in,
+from the FLOP account of :func:`flop_account`: the per-window work (music embedding, prior,
+the decoder's music keys/values: :func:`flops_per_window`) once per window of music, and the
+decoder and global motion predictor per decoded dancer-frame (:func:`flops_per_dancer_frame`).
 ``benchmarks/generate.py`` uses the same functions for its larger sweep.
 """
 
@@ -50,6 +54,36 @@ def flops_per_dancer_frame(c: ModelConfig) -> float:
     return 2.0 * (decoder + global_motion)
 
 
+def flops_per_window(c: ModelConfig) -> float:
+    """FLOPs of the work done once per window of music, whatever the number of dancers.
+
+    The music embedding, the conditional prior (Transformer encoder blocks, the two kernel-31
+    temporal convolutions, the phase heads) and every decoder block's music keys/values, over
+    ``c.window`` frames. The Siren phase predictor is counted per channel; small terms
+    (norms, activations, the rFFT) are left out.
+    """
+    w, t, d = c.width, c.window, c.phase_channels
+    per_frame = c.music_dim * w  # embedding
+    per_frame += c.blocks * (4 * w * w + 2 * t * w + 2 * w * c.ff)  # prior encoder blocks
+    per_frame += c.conv_kernel * (w * w + w * d)  # the two temporal convolutions
+    per_frame += c.blocks * 2 * w * w  # the decoder's music keys and values
+    siren = sum(a * b for a, b in zip((t,) + tuple(c.siren_hidden), tuple(c.siren_hidden) + (4,)))
+    return 2.0 * (t * per_frame + d * (siren + 2 * t))
+
+
+def flop_account(c: ModelConfig, dancers: int, frames: int) -> dict:
+    """FLOPs of one generation of ``dancers`` over ``frames``: per window of music, and per dancer-frame."""
+    from troupe.generate import window_starts
+
+    windows = len(window_starts(max(frames, c.window), c.window))
+    per_window, per_df = flops_per_window(c), flops_per_dancer_frame(c)
+    # every window decodes its whole length for every dancer (the hop is half a window)
+    decoded = dancers * windows * c.window
+    return {"windows": windows, "flops_per_window": per_window, "flops_per_dancer_frame": per_df,
+            "decoded_dancer_frames": decoded, "music_flops": windows * per_window,
+            "dancer_flops": decoded * per_df, "total_flops": windows * per_window + decoded * per_df}
+
+
 def machine_info() -> dict:
     """What a benchmark ran on: cores, torch threads, platform, torch version."""
     return {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
@@ -67,31 +101,46 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
         tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
 
 
-def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), seconds: float = 10.0) -> dict:
-    """Time generation for each dancer count on ``seconds`` of synthetic music features."""
-    from troupe.audio import MusicFeatures
-    from troupe.generate import DanceGenerator
+def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), seconds: float = 10.0,
+        precisions: tuple[str, ...] = ("fp32", "bf16"), model=None) -> dict:
+    """Time generation for each precision and dancer count on ``seconds`` of synthetic music features.
 
-    gen = DanceGenerator.from_checkpoint(checkpoint)
+    ``model``: a PDVAE to time instead of a checkpoint (e.g. the paper preset with random weights).
+    Each row gives the end-to-end rate, the model's share of the time (its forward passes) and
+    the GFLOP/s reached there, against the measured matmul peak of the precision it ran in.
+    """
+    from troupe.audio import MusicFeatures
+    from troupe.generate import DanceGenerator, bf16_supported, resolve_precision
+
+    gen = DanceGenerator(model) if model is not None else DanceGenerator.from_checkpoint(checkpoint)
     cfg = gen.cfg
     frames = int(round(seconds * cfg.fps))
     feats = MusicFeatures(np.random.default_rng(0).standard_normal((frames, cfg.music_dim)).astype(np.float32),
                           np.arange(0, frames, 15), cfg.fps, 120.0, seconds)
-    peak = matmul_peak_gflops()
-    fpdf = flops_per_dancer_frame(cfg)
-    gen.generate(feats, dancers=1, seed=0)  # warm-up
+    peaks = {"fp32": matmul_peak_gflops()}
+    if bf16_supported():
+        peaks["bf16"] = matmul_peak_gflops(dtype=torch.bfloat16)
     rows = []
-    for n in dancers:
-        t0 = time.perf_counter()
-        gen.generate(feats, dancers=n, seed=0, formation_name="grid")
-        wall = time.perf_counter() - t0
-        rate = n * frames / wall
-        rows.append({"dancers": n, "seconds": seconds, "wall_s": round(wall, 3),
-                     "dancer_frames_per_s": round(rate, 1), "gflops": round(rate * fpdf / 1e9, 2),
-                     "fraction_of_fp32_peak": round(rate * fpdf / 1e9 / peak, 4)})
-    return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name,
-            "machine": machine_info(),
-            "matmul_peak_fp32_gflops": round(peak, 1), "flops_per_dancer_frame": fpdf,
+    for precision in dict.fromkeys(resolve_precision(p) for p in precisions):
+        if precision not in peaks:  # bf16 asked for on a CPU without it: emulated, not worth timing
+            continue
+        gen.generate(feats, dancers=1, seed=0, precision=precision)  # warm-up
+        for n in dancers:
+            t0 = time.perf_counter()
+            gen.generate(feats, dancers=n, seed=0, formation_name="grid", precision=precision)
+            wall = time.perf_counter() - t0
+            account = flop_account(cfg, n, frames)
+            model_s = gen.last_timing["model_s"]
+            model_gflops = account["total_flops"] / model_s / 1e9
+            rows.append({"precision": precision, "dancers": n, "seconds": seconds, "wall_s": round(wall, 3),
+                         "dancer_frames_per_s": round(n * frames / wall, 1),
+                         "model_s": round(model_s, 3), "model_share_of_wall": round(model_s / wall, 3),
+                         "model_gflops": round(model_gflops, 1),
+                         "fraction_of_peak": round(model_gflops / peaks[precision], 3),
+                         "flops": account})
+    return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name or "random",
+            "machine": machine_info(), "matmul_peak_gflops": {k: round(v, 1) for k, v in peaks.items()},
+            "flops_per_dancer_frame": flops_per_dancer_frame(cfg), "flops_per_window": flops_per_window(cfg),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1), "results": rows}
 
 
@@ -100,12 +149,22 @@ def cmd_bench(args: argparse.Namespace) -> None:
 
     if args.out:
         check_output_path(args.out, overwrite=args.overwrite)
-    result = run(args.checkpoint, tuple(args.dancers), args.seconds)
-    print(f"fp32 matmul peak {result['matmul_peak_fp32_gflops']} GFLOP/s")
+    model = None
+    if args.preset:
+        from troupe.config import preset
+        from troupe.model.pdvae import PDVAE
+
+        torch.manual_seed(0)
+        model = PDVAE(preset(args.preset).model)
+    precisions = ("fp32", "bf16") if args.precision == "both" else (args.precision,)
+    result = run(args.checkpoint, tuple(args.dancers), args.seconds, precisions, model=model)
+    peaks = ", ".join(f"{k} {v} GFLOP/s" for k, v in result["matmul_peak_gflops"].items())
+    print(f"matmul peak on this machine: {peaks}")
     for r in result["results"]:
-        print(f"{r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
-              f"{r['dancer_frames_per_s']:.0f} dancer-frames/s, {r['gflops']:.1f} GFLOP/s "
-              f"({100 * r['fraction_of_fp32_peak']:.1f} % of peak)")
+        print(f"{r['precision']:>5} {r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
+              f"{r['dancer_frames_per_s']:.0f} dancer-frames/s; model {100 * r['model_share_of_wall']:.0f} % of the "
+              f"time at {r['model_gflops']:.0f} GFLOP/s ({100 * r['fraction_of_peak']:.0f} % of the {r['precision']} "
+              f"peak)")
     if args.out:
         write_json(args.out, result)
         print(f"wrote {args.out}")
@@ -120,5 +179,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
     p.add_argument("--dancers", nargs="+", type=positive_int, default=[1, 10, 100], help="dancer counts")
     p.add_argument("--seconds", type=seconds, default=10.0, help="seconds of music per run (default 10)")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16", "both"), default="both",
+                   help="precision(s) to time (default both: fp32, then bf16 where the CPU has it)")
+    p.add_argument("--preset", choices=("tiny", "paper"),
+                   help="time this preset with random weights instead of a checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an existing JSON file")
     p.set_defaults(func=cmd_bench)

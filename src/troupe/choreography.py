@@ -11,6 +11,7 @@ File fields::
     seed           int64 ()               -1 if not generated from a seed
     checkpoint     str ()                 the checkpoint used ("" if none)
     troupe_version str ()                 version of troupe that wrote the file
+    precision      str ()                 the model arithmetic of the generation (fp32, bf16; "" if unknown)
 
 Files are written atomically and read with ``allow_pickle=False``.
 """
@@ -29,7 +30,7 @@ from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 
 ARRAY_FIELDS: tuple[str, ...] = ("smpl_poses", "root_trans", "joints")
-META_FIELDS: tuple[str, ...] = ("music", "music_sha256", "seed", "checkpoint", "troupe_version")
+META_FIELDS: tuple[str, ...] = ("music", "music_sha256", "seed", "checkpoint", "troupe_version", "precision")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -83,7 +84,8 @@ class Choreography:
 
     def save(self, path: str | Path, overwrite: bool = True) -> Path:
         """Write the ``.npz`` file atomically; returns its path."""
-        meta = {"music": "", "music_sha256": "", "seed": -1, "checkpoint": "", "troupe_version": __version__}
+        meta = {"music": "", "music_sha256": "", "seed": -1, "checkpoint": "", "troupe_version": __version__,
+                "precision": ""}
         meta.update({k: v for k, v in self.meta.items() if k in META_FIELDS})
         out = Path(path)
         with atomic_path(out, overwrite=overwrite) as tmp:
@@ -91,7 +93,8 @@ class Choreography:
                 np.savez(fh, smpl_poses=self.smpl_poses, root_trans=self.root_trans, joints=self.joints,
                          fps=np.int64(self.fps), music=np.str_(meta["music"]),
                          music_sha256=np.str_(meta["music_sha256"]), seed=np.int64(meta["seed"]),
-                         checkpoint=np.str_(meta["checkpoint"]), troupe_version=np.str_(meta["troupe_version"]))
+                         checkpoint=np.str_(meta["checkpoint"]), troupe_version=np.str_(meta["troupe_version"]),
+                         precision=np.str_(meta["precision"]))
         return out
 
     @classmethod

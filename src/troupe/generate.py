@@ -23,7 +23,9 @@ How one track of any length becomes one continuous dance:
 
 from __future__ import annotations
 
+import contextlib
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -45,6 +47,37 @@ from troupe.start_positions import check_spacing, formation, sample_start_positi
 
 #: Pelvises closer than this (m) after generation are pushed apart.
 MIN_DISTANCE = 0.7
+
+
+#: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
+#: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
+CHUNK_DANCER_FRAMES = 64 * 1800
+
+
+def _dancer_chunks(n: int, frames: int) -> list[slice]:
+    step = max(1, CHUNK_DANCER_FRAMES // max(frames, 1))
+    return [slice(i, min(n, i + step)) for i in range(0, n, step)]
+
+
+#: Choices of ``--precision``.
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def bf16_supported() -> bool:
+    """Whether this CPU runs bfloat16 matrix products natively (AVX512-BF16 or AMX, via oneDNN)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def resolve_precision(precision: str) -> str:
+    """"fp32" or "bf16" for a ``--precision`` choice; "auto" is bf16 where :func:`bf16_supported`."""
+    if precision not in PRECISIONS:
+        raise TroupeError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if bf16_supported() else "fp32"
+    return precision
 
 
 def window_starts(total: int, window: int) -> list[int]:
@@ -132,7 +165,7 @@ def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, 
     return paths.astype(root_xz.dtype)
 
 
-def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.08,
+def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 
@@ -143,11 +176,18 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
     from troupe.metrics import intersecting_pairs
 
     joints, root = joints.copy(), root.copy()
+    frames = np.arange(joints.shape[1])
     for _ in range(iterations):
-        hits = intersecting_pairs(joints)
+        hits = intersecting_pairs(joints[:, frames])
         if len(hits) == 0:
             break
         f, i, j = hits.T
+        f = frames[f]
+        # a push reaches 3 sigma (12 frames) either side: only those frames can change or collide anew
+        near = np.zeros(joints.shape[1], bool)
+        for k in range(-12, 13):
+            near[np.clip(f + k, 0, joints.shape[1] - 1)] = True
+        frames = np.flatnonzero(near)
         d = root[j, f][:, [0, 2]] - root[i, f][:, [0, 2]]
         dist = np.linalg.norm(d, axis=-1, keepdims=True)
         unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
@@ -173,6 +213,9 @@ class DanceGenerator:
         self.info = checkpoint_info or {}
         self.checkpoint_name = checkpoint_name
         self.cfg = model.cfg
+        #: Seconds of the last generation spent in the model's forward passes ("model_s") and in the
+        #: windowed generation loop as a whole ("dance_s"); what troupe bench reports.
+        self.last_timing: dict[str, float] = {}
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None) -> "DanceGenerator":
@@ -190,7 +233,7 @@ class DanceGenerator:
                  max_seconds: float = MAX_MUSIC_SECONDS,
                  on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
-                 every: float | str = 8.0) -> Choreography:
+                 every: float | str = 8.0, precision: str = "auto") -> Choreography:
         """Generate a dance.
 
         Args:
@@ -205,6 +248,8 @@ class DanceGenerator:
             foot_lock: hold each foot while it is in contact (:mod:`troupe.footlock`).
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
+            precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
+                the CPU has native bfloat16 (:func:`resolve_precision`).
             formations / every: named formations in turn, changing every ``every`` seconds or, with
                 ``every="sections"``, on the music's section changes (builds the keyframes).
             max_dancers / max_seconds: limits that keep a typo from asking for a week of
@@ -245,12 +290,17 @@ class DanceGenerator:
                 raise TroupeError(f"the keyframes list {keyframes.num_dancers} dancers but --dancers is {dancers}")
             start, formation_name = keyframes.positions[0], None
         pos0 = self._start_positions(dancers, seed, formation_name, start)
+        bf16 = resolve_precision(precision) == "bf16"
+        meta["precision"] = "bf16" if bf16 else "fp32"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes)
-        joints = skeleton.smpl_to_joints(poses, root)
-        if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
-            poses, root = footlock.foot_lock(poses, root, footlock.detect_contacts(contacts, joints, self.cfg.fps))
-            joints = skeleton.smpl_to_joints(poses, root)
+                                            keyframes, bf16)
+        joints = np.empty(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), np.float32)
+        for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
+            joints[part] = skeleton.smpl_to_joints(poses[part], root[part])
+            if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
+                poses[part], root[part] = footlock.foot_lock(
+                    poses[part], root[part], footlock.detect_contacts(contacts[part], joints[part], self.cfg.fps))
+                joints[part] = skeleton.smpl_to_joints(poses[part], root[part])
         joints, root = separate_bodies(joints, root)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
@@ -266,9 +316,15 @@ class DanceGenerator:
             return sample_start_positions(self.info["start_mixture"], n, seed=seed)
         return formation(name or "grid", n, seed=seed)
 
+    @staticmethod
+    def _precision(bf16: bool):
+        """Autocast the model's matmuls to bfloat16 (weights stay fp32; outputs are cast back)."""
+        return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
+
     @torch.no_grad()
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
-               on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None):
+               on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
+               bf16: bool = False):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -278,6 +334,7 @@ class DanceGenerator:
         starts = window_starts(frames, w)
         weights = blend_weights(starts, w)
         g = torch.Generator().manual_seed(int(seed))
+        model_s, started = 0.0, time.perf_counter()
         eps_a = torch.randn(n, self.cfg.phase_channels, generator=g)
         eps_s = torch.randn(n, self.cfg.phase_channels, generator=g)
 
@@ -291,7 +348,11 @@ class DanceGenerator:
         prev: tuple[PhaseParams, int] | None = None
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
+            # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
+            # drift the periodic curve by a large fraction of a cycle over a window
+            tick = time.perf_counter()
             prior, kv = model.prior_for(music[None, s:s + w])
+            model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
             z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
                             offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
@@ -307,9 +368,14 @@ class DanceGenerator:
                 earlier = np.flatnonzero(colours < c)
                 for chunk in np.array_split(members, max(1, math.ceil(len(members) / batch))):
                     zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
-                    local = model.decoder(periodic_curve(zc, w), kv)  # normalised (1, c, w, D)
+                    tick = time.perf_counter()
+                    with self._precision(bf16):
+                        local = model.decoder(periodic_curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
-                    v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
+                    with self._precision(bf16):
+                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
+                    v, h = v.float(), h.float()
+                    model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
@@ -330,9 +396,13 @@ class DanceGenerator:
         if keys is not None:
             root_xz = follow_paths(root_xz, keys, self.cfg.fps)
         root_xz = resolve_collisions(root_xz)
-        aa = skeleton.sixd_to_axis_angle(torch.from_numpy(rot6d[:, :total]).reshape(n, total, -1, 6))
+        poses = np.empty((n, total, skeleton.NUM_JOINTS * 3), np.float32)
+        for part in _dancer_chunks(n, total):
+            d6 = torch.from_numpy(rot6d[part, :total]).reshape(-1, total, skeleton.NUM_JOINTS, 6)
+            poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
+        del rot6d
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
-        poses = aa.reshape(n, total, -1).numpy()
+        self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
         if keys is not None:
             poses = follow_facing(poses, keys, self.cfg.fps)
         return poses, root.astype(np.float32), contacts[:, :total]

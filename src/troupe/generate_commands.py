@@ -24,7 +24,7 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
                          max_dancers=args.max_dancers, max_seconds=args.max_seconds,
                          foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
-                         every=args.every)
+                         every=args.every, precision=args.precision)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -80,6 +80,7 @@ def _every(text: str) -> float | str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
+    from troupe.generate import PRECISIONS
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
@@ -100,6 +101,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=_every, default=8.0, metavar="SECONDS|sections",
                    help="with --formations: change every SECONDS (default 8) or on the music's section changes")
     p.add_argument("--no-foot-lock", action="store_true", help="leave sliding feet as the model made them")
+    p.add_argument("--precision", choices=PRECISIONS, default="auto",
+                   help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
+                        "(default: bf16 where supported)")
     p.add_argument("--batch", type=positive_int, default=64, help="dancers decoded at once (default 64)")
     p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,
                    help=f"refuse more dancers than this (default {MAX_DANCERS})")

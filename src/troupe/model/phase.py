@@ -58,6 +58,10 @@ class PhaseParams:
         return PhaseParams(*(getattr(self, f).unsqueeze(-2).expand(*self.amp.shape[:-1], n, self.amp.shape[-1])
                              for f in _FIELDS))
 
+    def to(self, dtype: torch.dtype) -> "PhaseParams":
+        """Every field in ``dtype``."""
+        return PhaseParams(*(getattr(self, f).to(dtype) for f in _FIELDS))
+
     def index(self, idx) -> "PhaseParams":
         """Index every field along its leading dims."""
         return PhaseParams(*(getattr(self, f)[idx] for f in _FIELDS))
