@@ -184,3 +184,26 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
         else:
             assert diff.max() < 0.01
     assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")
+
+
+def test_a_big_dance_goes_through_scratch_files_with_the_same_result(monkeypatch, tmp_path):
+    """Above SPILL_DANCER_FRAMES the arrays live in memory-mapped scratch files; the dance and the
+    saved file are the same as in memory."""
+    from troupe import spill
+    from troupe.data import music_synth
+
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("latin", 6.0, seed=1), song)
+    gen = DanceGenerator.from_checkpoint()
+    kw = dict(dancers=5, seed=2, precision="fp32", formations=["line", "circle"], every=3.0)
+    ram = gen.generate(song, **kw)
+    monkeypatch.setattr(spill, "SPILL_DANCER_FRAMES", 0)
+    disk = gen.generate(song, **kw)
+    assert spill.is_spilled(disk.joints) and spill.is_spilled(disk.smpl_poses) and not spill.is_spilled(ram.joints)
+    np.testing.assert_allclose(disk.joints, ram.joints, atol=1e-5)
+    np.testing.assert_allclose(disk.smpl_poses, ram.smpl_poses, atol=1e-5)
+    disk.save(tmp_path / "disk.npz")
+    ram.save(tmp_path / "ram.npz")
+    a, b = Choreography.load(tmp_path / "disk.npz"), Choreography.load(tmp_path / "ram.npz")
+    np.testing.assert_allclose(a.joints, b.joints, atol=1e-5)
+    assert a.meta == b.meta and a.fps == b.fps

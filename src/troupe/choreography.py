@@ -28,6 +28,7 @@ import numpy as np
 from troupe import __version__, skeleton
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
+from troupe.spill import write_npz
 
 ARRAY_FIELDS: tuple[str, ...] = ("smpl_poses", "root_trans", "joints")
 META_FIELDS: tuple[str, ...] = ("music", "music_sha256", "seed", "checkpoint", "troupe_version", "precision")
@@ -89,12 +90,13 @@ class Choreography:
         meta.update({k: v for k, v in self.meta.items() if k in META_FIELDS})
         out = Path(path)
         with atomic_path(out, overwrite=overwrite) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, smpl_poses=self.smpl_poses, root_trans=self.root_trans, joints=self.joints,
-                         fps=np.int64(self.fps), music=np.str_(meta["music"]),
-                         music_sha256=np.str_(meta["music_sha256"]), seed=np.int64(meta["seed"]),
-                         checkpoint=np.str_(meta["checkpoint"]), troupe_version=np.str_(meta["troupe_version"]),
-                         precision=np.str_(meta["precision"]))
+            with open(tmp, "wb") as fh:  # streamed, so a dance in scratch files is never read in whole
+                write_npz(fh, {"smpl_poses": self.smpl_poses, "root_trans": self.root_trans, "joints": self.joints,
+                               "fps": np.int64(self.fps), "music": np.str_(meta["music"]),
+                               "music_sha256": np.str_(meta["music_sha256"]), "seed": np.int64(meta["seed"]),
+                               "checkpoint": np.str_(meta["checkpoint"]),
+                               "troupe_version": np.str_(meta["troupe_version"]),
+                               "precision": np.str_(meta["precision"])})
         return out
 
     @classmethod

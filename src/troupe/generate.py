@@ -35,7 +35,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
-from troupe import __version__, audio, footlock, skeleton
+from troupe import __version__, audio, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
 from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
@@ -165,29 +165,44 @@ def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, 
     return paths.astype(root_xz.dtype)
 
 
+def _dancers_near(xz: np.ndarray, moved: np.ndarray, margin: float) -> np.ndarray:
+    """Indices of dancers whose floor bounding box over ``xz`` (n, f, 2) comes within ``margin`` m
+    of the box of any dancer in ``moved`` (those included)."""
+    lo, hi = xz.min(axis=1), xz.max(axis=1)  # (n, 2)
+    near = np.zeros(len(xz), bool)
+    for start in range(0, len(moved), 256):
+        m = moved[start:start + 256]
+        overlap = np.all((lo[:, None] <= hi[None, m] + margin) & (lo[None, m] - margin <= hi[:, None]), axis=-1)
+        near |= overlap.any(axis=1)
+    near[moved] = True
+    return np.flatnonzero(near)
+
+
 def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 
     Per iteration, every intersecting (frame, i, j) pushes i and j ``step`` m apart along their
     pelvis separation; the pushes are smoothed over time (sigma 4 frames) so nobody jitters.
-    Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged.
+    Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged. ``in_place``
+    moves ``joints`` itself (for a scratch array: it is read and written in blocks, never whole).
     """
     from troupe.metrics import intersecting_pairs
 
-    joints, root = joints.copy(), root.copy()
-    frames = np.arange(joints.shape[1])
+    joints, root = (joints if in_place else joints.copy()), root.copy()
+    frames, who = np.arange(joints.shape[1]), np.arange(joints.shape[0])
     for _ in range(iterations):
-        hits = intersecting_pairs(joints[:, frames])
+        hits = _hits_in_blocks(joints, who, frames, intersecting_pairs)
         if len(hits) == 0:
             break
         f, i, j = hits.T
-        f = frames[f]
-        # a push reaches 3 sigma (12 frames) either side: only those frames can change or collide anew
+        # a push reaches 3 sigma (12 frames) either side: only those frames can change or collide anew,
+        # and only between a pushed dancer and those whose floor boxes come within 1.5 m of it there
         near = np.zeros(joints.shape[1], bool)
         for k in range(-12, 13):
             near[np.clip(f + k, 0, joints.shape[1] - 1)] = True
         frames = np.flatnonzero(near)
+        who = _dancers_near(root[:, frames][..., [0, 2]], np.unique(np.concatenate((i, j))), margin=1.5)
         d = root[j, f][:, [0, 2]] - root[i, f][:, [0, 2]]
         dist = np.linalg.norm(d, axis=-1, keepdims=True)
         unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
@@ -196,8 +211,31 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
         np.add.at(push, (j, f), 0.5 * step * unit)
         push = gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 3.0
         root[..., [0, 2]] += push.astype(root.dtype)
-        joints[..., [0, 2]] += push[:, :, None, :].astype(joints.dtype)
+        pushed = np.flatnonzero(np.abs(push).max(axis=(1, 2)) > 0)
+        for start in range(0, len(pushed), 256):
+            part = pushed[start:start + 256]
+            block = np.asarray(joints[part])
+            block[..., [0, 2]] += push[part][:, :, None, :].astype(joints.dtype)
+            joints[part] = block
+            spill.release(joints)
     return joints, root
+
+
+def _hits_in_blocks(joints: np.ndarray, who: np.ndarray, frames: np.ndarray, find) -> np.ndarray:
+    """``find`` (intersecting_pairs) over dancers ``who`` and ``frames`` of ``joints``, read in blocks of
+    frames so that at most about 64 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
+    ``joints``' own indices."""
+    per_frame = len(who) * skeleton.NUM_JOINTS * 3 * 8
+    step = max(1, (64 << 20) // max(per_frame, 1))
+    out = []
+    for start in range(0, len(frames), step):
+        fr = frames[start:start + step]
+        block = np.asarray(joints[:, fr])[who] if len(who) < joints.shape[0] else np.asarray(joints[:, fr])
+        hits = find(block)
+        if len(hits):
+            out.append(np.stack((fr[hits[:, 0]], who[hits[:, 1]], who[hits[:, 2]]), axis=1))
+        spill.release(joints)
+    return np.concatenate(out) if out else np.zeros((0, 3), np.int64)
 
 
 class DanceGenerator:
@@ -294,14 +332,17 @@ class DanceGenerator:
         meta["precision"] = "bf16" if bf16 else "fp32"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16)
-        joints = np.empty(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), np.float32)
+        joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses))
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
-            joints[part] = skeleton.smpl_to_joints(poses[part], root[part])
+            p, r = np.asarray(poses[part]), root[part]
+            j = skeleton.smpl_to_joints(p, r)
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
-                poses[part], root[part] = footlock.foot_lock(
-                    poses[part], root[part], footlock.detect_contacts(contacts[part], joints[part], self.cfg.fps))
-                joints[part] = skeleton.smpl_to_joints(poses[part], root[part])
-        joints, root = separate_bodies(joints, root)
+                p, r = footlock.foot_lock(p, r, footlock.detect_contacts(np.asarray(contacts[part]), j, self.cfg.fps))
+                poses[part], root[part] = p, r
+                j = skeleton.smpl_to_joints(p, r)
+            joints[part] = j
+            spill.release(poses, joints, contacts)
+        joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
     # ------------------------------------------------------------------ internals
@@ -338,8 +379,9 @@ class DanceGenerator:
         eps_a = torch.randn(n, self.cfg.phase_channels, generator=g)
         eps_s = torch.randn(n, self.cfg.phase_channels, generator=g)
 
-        rot6d = np.zeros((n, frames, skeleton.NUM_JOINTS * 6), np.float32)
-        contacts = np.zeros((n, frames, len(skeleton.FOOT_JOINTS)), np.float32)
+        spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
+        rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)
+        contacts = spill.allocate((n, frames, len(skeleton.FOOT_JOINTS)), spilled)
         height = np.zeros((n, frames), np.float32)
         vel = np.zeros((n, frames, 2), np.float32)
         root_xz = np.zeros((n, frames, 2), np.float32)
@@ -388,6 +430,7 @@ class DanceGenerator:
                                           self.cfg.fps).numpy()
             if end < frames:
                 root_xz[:, end] = root_xz[:, end - 1] + vel[:, end - 1] / self.cfg.fps
+            spill.release(rot6d, contacts)
             bar.update(1)
             if on_progress is not None:
                 on_progress((wi + 1) / len(starts))
@@ -396,15 +439,16 @@ class DanceGenerator:
         if keys is not None:
             root_xz = follow_paths(root_xz, keys, self.cfg.fps)
         root_xz = resolve_collisions(root_xz)
-        poses = np.empty((n, total, skeleton.NUM_JOINTS * 3), np.float32)
+        poses = spill.allocate((n, total, skeleton.NUM_JOINTS * 3), spilled)
         for part in _dancer_chunks(n, total):
-            d6 = torch.from_numpy(rot6d[part, :total]).reshape(-1, total, skeleton.NUM_JOINTS, 6)
+            d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)
             poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
+            if keys is not None:
+                poses[part] = follow_facing(poses[part], keys.subset(part), self.cfg.fps)
+            spill.release(rot6d, poses)
         del rot6d
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
         self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
-        if keys is not None:
-            poses = follow_facing(poses, keys, self.cfg.fps)
         return poses, root.astype(np.float32), contacts[:, :total]
 
     def _shift(self, prior: PhaseParams, prev, s: int, eps_s: torch.Tensor, w: int) -> torch.Tensor:

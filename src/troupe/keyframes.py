@@ -59,6 +59,11 @@ class Keyframes:
     def num_dancers(self) -> int:
         return int(self.positions.shape[1])
 
+    def subset(self, dancers) -> "Keyframes":
+        """The keyframes of some dancers (an index or slice along the dancer axis)."""
+        return Keyframes(self.times, self.positions[:, dancers],
+                         None if self.facing is None else self.facing[:, dancers])
+
     def to_json(self) -> dict:
         out = []
         for i, t in enumerate(self.times):
