@@ -26,15 +26,19 @@ from troupe import __version__
 from troupe.config import ModelConfig
 
 
-def matmul_peak_gflops(size: int = 2048, reps: int = 5, dtype: torch.dtype = torch.float32) -> float:
-    """Best-of matmul throughput (GFLOP/s) of two size x size matrices in ``dtype``."""
-    a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
-    a @ b
+def matmul_peak_gflops(size: int = 2048, reps: int = 8, dtype: torch.dtype = torch.float32) -> float:
+    """Best-of matmul throughput (GFLOP/s) of size x size matrices in ``dtype``, over ``size`` and
+    twice ``size`` after three untimed products (oneDNN picks its bf16 kernels, AMX where the CPU
+    has it, on the first calls; timing them would understate the peak)."""
     best = 0.0
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        a @ b
-        best = max(best, 2 * size ** 3 / (time.perf_counter() - t0) / 1e9)
+    for n in (size, 2 * size):
+        a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+        for _ in range(3):
+            a @ b
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            a @ b
+            best = max(best, 2 * n ** 3 / (time.perf_counter() - t0) / 1e9)
     return best
 
 

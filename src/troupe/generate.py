@@ -51,7 +51,7 @@ MIN_DISTANCE = 0.7
 
 #: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
 #: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
-CHUNK_DANCER_FRAMES = 64 * 1800
+CHUNK_DANCER_FRAMES = 16 * 1800
 
 
 def _dancer_chunks(n: int, frames: int) -> list[slice]:
@@ -223,10 +223,10 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
 
 def _hits_in_blocks(joints: np.ndarray, who: np.ndarray, frames: np.ndarray, find) -> np.ndarray:
     """``find`` (intersecting_pairs) over dancers ``who`` and ``frames`` of ``joints``, read in blocks of
-    frames so that at most about 64 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
+    frames so that at most about 16 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
     ``joints``' own indices."""
     per_frame = len(who) * skeleton.NUM_JOINTS * 3 * 8
-    step = max(1, (64 << 20) // max(per_frame, 1))
+    step = max(1, (16 << 20) // max(per_frame, 1))
     out = []
     for start in range(0, len(frames), step):
         fr = frames[start:start + step]
@@ -425,6 +425,8 @@ class DanceGenerator:
                     height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
                     vel[chunk, s:s + w] += (v[0] * wt).numpy()
                     win_xz[chunk] = integrate(torch.from_numpy(start_xz[chunk]), v[0], self.cfg.fps).numpy()
+                    if spilled:  # hand back this chunk's pages now, not after the whole window
+                        spill.release(rot6d, contacts)
             end = starts[wi + 1] if wi + 1 < len(starts) else frames
             root_xz[:, s:end] = integrate(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]),
                                           self.cfg.fps).numpy()
