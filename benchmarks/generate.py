@@ -65,13 +65,9 @@ def run_child(name: str, precision: str, n: int, seconds: float, compiled: bool,
     proc = subprocess.run([sys.executable, "-c", CHILD, name, precision, str(n), str(seconds), str(int(compiled))],
                           capture_output=True, text=True, check=True)
     r = json.loads(proc.stdout.strip().splitlines()[-1])
-    model_gflops = r["flops"]["total_flops"] / r["model_s"] / 1e9
     row = {"preset": name, "precision": precision, "compiled": compiled, "dancers": n, "seconds": seconds,
-           "wall_s": round(r["wall_s"], 3), "peak_rss_mb": round(r["peak_rss_mb"], 1),
-           "dancer_frames_per_s": round(n * r["frames"] / r["wall_s"], 1),
-           "model_s": round(r["model_s"], 3), "model_share_of_wall": round(r["model_s"] / r["wall_s"], 3),
-           "model_gflops": round(model_gflops, 1), "fraction_of_peak": round(model_gflops / peaks[precision], 3),
-           "flops": r["flops"]}
+           "peak_rss_mb": round(r["peak_rss_mb"], 1),
+           **bench.timing_row(r["flops"], n * r["frames"], r["wall_s"], r["model_s"], peaks[precision])}
     if compiled:
         row["first_run_with_compilation_s"] = round(r["compile_run_s"], 1)
     return row

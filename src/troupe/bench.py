@@ -88,6 +88,16 @@ def flop_account(c: ModelConfig, dancers: int, frames: int) -> dict:
             "dancer_flops": decoded * per_df, "total_flops": windows * per_window + decoded * per_df}
 
 
+def timing_row(account: dict, dancer_frames: int, wall_s: float, model_s: float, peak_gflops: float) -> dict:
+    """One benchmark row: end-to-end rate, the model's share of the wall time and its GFLOP/s against
+    ``peak_gflops``, from a :func:`flop_account`."""
+    model_gflops = account["total_flops"] / model_s / 1e9
+    return {"wall_s": round(wall_s, 3), "dancer_frames_per_s": round(dancer_frames / wall_s, 1),
+            "model_s": round(model_s, 3), "model_share_of_wall": round(model_s / wall_s, 3),
+            "model_gflops": round(model_gflops, 1), "fraction_of_peak": round(model_gflops / peak_gflops, 3),
+            "flops": account}
+
+
 def machine_info() -> dict:
     """What a benchmark ran on: cores, torch threads, platform, torch version."""
     return {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
@@ -133,15 +143,9 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
             t0 = time.perf_counter()
             gen.generate(feats, dancers=n, seed=0, formation_name="grid", precision=precision)
             wall = time.perf_counter() - t0
-            account = flop_account(cfg, n, frames)
-            model_s = gen.last_timing["model_s"]
-            model_gflops = account["total_flops"] / model_s / 1e9
-            rows.append({"precision": precision, "dancers": n, "seconds": seconds, "wall_s": round(wall, 3),
-                         "dancer_frames_per_s": round(n * frames / wall, 1),
-                         "model_s": round(model_s, 3), "model_share_of_wall": round(model_s / wall, 3),
-                         "model_gflops": round(model_gflops, 1),
-                         "fraction_of_peak": round(model_gflops / peaks[precision], 3),
-                         "flops": account})
+            rows.append({"precision": precision, "dancers": n, "seconds": seconds,
+                         **timing_row(flop_account(cfg, n, frames), n * frames, wall, gen.last_timing["model_s"],
+                                      peaks[precision])})
     return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name or "random",
             "machine": machine_info(), "matmul_peak_gflops": {k: round(v, 1) for k, v in peaks.items()},
             "flops_per_dancer_frame": flops_per_dancer_frame(cfg), "flops_per_window": flops_per_window(cfg),

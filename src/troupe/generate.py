@@ -31,7 +31,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
@@ -43,11 +42,8 @@ from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_k
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features, wrap_cycles
+from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
-
-#: Pelvises closer than this (m) after generation are pushed apart.
-MIN_DISTANCE = 0.7
-
 
 #: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
 #: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
@@ -132,110 +128,6 @@ def colour_graph(pos: np.ndarray, k: int) -> np.ndarray:
             c += 1
         colour[i] = c
     return colour
-
-
-def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, iterations: int = 32) -> np.ndarray:
-    """Push apart pelvises closer than ``min_distance`` (root paths (n, t, 2), m); returns new paths.
-
-    Each iteration finds close pairs per frame with a k-d tree, moves both dancers apart
-    along their separation, and smooths the corrections over time (sigma 4 frames) so
-    nobody jitters.
-    """
-    paths = root_xz.astype(np.float64).copy()
-    n, t, _ = paths.shape
-    if n < 2:
-        return paths.astype(root_xz.dtype)
-    for _ in range(iterations):
-        push = np.zeros_like(paths)
-        hits = 0
-        for f in range(t):
-            pairs = cKDTree(paths[:, f]).query_pairs(min_distance, output_type="ndarray")
-            if len(pairs) == 0:
-                continue
-            hits += len(pairs)
-            d = paths[pairs[:, 1], f] - paths[pairs[:, 0], f]
-            dist = np.linalg.norm(d, axis=-1, keepdims=True)
-            unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
-            shove = 0.5 * (min_distance * 1.05 - dist) * unit
-            np.add.at(push[:, f], pairs[:, 0], -shove)
-            np.add.at(push[:, f], pairs[:, 1], shove)
-        if hits == 0:
-            break
-        paths += gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 2.0
-    return paths.astype(root_xz.dtype)
-
-
-def _dancers_near(xz: np.ndarray, moved: np.ndarray, margin: float) -> np.ndarray:
-    """Indices of dancers whose floor bounding box over ``xz`` (n, f, 2) comes within ``margin`` m
-    of the box of any dancer in ``moved`` (those included)."""
-    lo, hi = xz.min(axis=1), xz.max(axis=1)  # (n, 2)
-    near = np.zeros(len(xz), bool)
-    for start in range(0, len(moved), 256):
-        m = moved[start:start + 256]
-        overlap = np.all((lo[:, None] <= hi[None, m] + margin) & (lo[None, m] - margin <= hi[:, None]), axis=-1)
-        near |= overlap.any(axis=1)
-    near[moved] = True
-    return np.flatnonzero(near)
-
-
-def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
-                    in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
-
-    Per iteration, every intersecting (frame, i, j) pushes i and j ``step`` m apart along their
-    pelvis separation; the pushes are smoothed over time (sigma 4 frames) so nobody jitters.
-    Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged. ``in_place``
-    moves ``joints`` itself (for a scratch array: it is read and written in blocks, never whole).
-    """
-    from troupe.metrics import intersecting_pairs
-
-    joints, root = (joints if in_place else joints.copy()), root.copy()
-    frames, who = np.arange(joints.shape[1]), np.arange(joints.shape[0])
-    for _ in range(iterations):
-        hits = _hits_in_blocks(joints, who, frames, intersecting_pairs)
-        if len(hits) == 0:
-            break
-        f, i, j = hits.T
-        # a push reaches 3 sigma (12 frames) either side: only those frames can change or collide anew,
-        # and only between a pushed dancer and those whose floor boxes come within 1.5 m of it there
-        near = np.zeros(joints.shape[1], bool)
-        for k in range(-12, 13):
-            near[np.clip(f + k, 0, joints.shape[1] - 1)] = True
-        frames = np.flatnonzero(near)
-        who = _dancers_near(root[:, frames][..., [0, 2]], np.unique(np.concatenate((i, j))), margin=1.5)
-        d = root[j, f][:, [0, 2]] - root[i, f][:, [0, 2]]
-        dist = np.linalg.norm(d, axis=-1, keepdims=True)
-        unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
-        push = np.zeros(root.shape[:2] + (2,))
-        np.add.at(push, (i, f), -0.5 * step * unit)
-        np.add.at(push, (j, f), 0.5 * step * unit)
-        push = gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 3.0
-        root[..., [0, 2]] += push.astype(root.dtype)
-        pushed = np.flatnonzero(np.abs(push).max(axis=(1, 2)) > 0)
-        for start in range(0, len(pushed), 256):
-            part = pushed[start:start + 256]
-            block = np.asarray(joints[part])
-            block[..., [0, 2]] += push[part][:, :, None, :].astype(joints.dtype)
-            joints[part] = block
-            spill.release(joints)
-    return joints, root
-
-
-def _hits_in_blocks(joints: np.ndarray, who: np.ndarray, frames: np.ndarray, find) -> np.ndarray:
-    """``find`` (intersecting_pairs) over dancers ``who`` and ``frames`` of ``joints``, read in blocks of
-    frames so that at most about 16 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
-    ``joints``' own indices."""
-    per_frame = len(who) * skeleton.NUM_JOINTS * 3 * 8
-    step = max(1, (16 << 20) // max(per_frame, 1))
-    out = []
-    for start in range(0, len(frames), step):
-        fr = frames[start:start + step]
-        block = np.asarray(joints[:, fr])[who] if len(who) < joints.shape[0] else np.asarray(joints[:, fr])
-        hits = find(block)
-        if len(hits):
-            out.append(np.stack((fr[hits[:, 0]], who[hits[:, 1]], who[hits[:, 2]]), axis=1))
-        spill.release(joints)
-    return np.concatenate(out) if out else np.zeros((0, 3), np.int64)
 
 
 class DanceGenerator:

@@ -115,6 +115,18 @@ async def _store_upload(upload: UploadFile, path: Path, limit_bytes: int, what: 
         raise BadRequest(f"the {what} is empty")
 
 
+async def _json_upload(upload, job: Job, name: str, what: str, read):
+    """Store an optional small JSON upload as ``name`` in the job's folder and check it with ``read(path)``;
+    returns what ``read`` returns, or None when nothing was uploaded. BadRequest with the reader's message."""
+    if not (isinstance(upload, UploadFile) and upload.filename):
+        return None
+    await _store_upload(upload, job.folder / name, 1 << 20, what)
+    try:
+        return read(job.folder / name)
+    except TroupeError as exc:
+        raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
+
+
 def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI:
     """The application. ``generator``: a :class:`DanceGenerator` (default: from ``settings.checkpoint``)."""
     from troupe.data.music_synth import STYLES
@@ -185,22 +197,12 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
                 job.params["music"] = f"music{suffix}"
                 job.info["song"] = Path(str(music.filename)).name[:80]
                 await _store_upload(music, job.folder / job.params["music"], limit, "song")
-            start = form.get("start")
-            if isinstance(start, UploadFile) and start.filename:
-                await _store_upload(start, job.folder / "start.json", 1 << 20, "start-positions file")
-                try:
-                    pos = load_start_file(job.folder / "start.json", params["dancers"])
-                except TroupeError as exc:
-                    raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
-                job.params["start"] = pos.tolist()
-                job.params["formation"] = None
-            keys = form.get("keyframes")
-            if isinstance(keys, UploadFile) and keys.filename:
-                await _store_upload(keys, job.folder / "keyframes.json", 1 << 20, "keyframes file")
-                try:
-                    load_keyframes(job.folder / "keyframes.json", params["dancers"])
-                except TroupeError as exc:
-                    raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
+            pos = await _json_upload(form.get("start"), job, "start.json", "start-positions file",
+                                     lambda path: load_start_file(path, params["dancers"]))
+            if pos is not None:
+                job.params["start"], job.params["formation"] = pos.tolist(), None
+            if await _json_upload(form.get("keyframes"), job, "keyframes.json", "keyframes file",
+                                  lambda path: load_keyframes(path, params["dancers"])) is not None:
                 job.params["keyframes"] = "keyframes.json"
                 job.params["formation"] = job.params["start"] = None
             jobs.submit(job)
