@@ -224,7 +224,8 @@ class DanceGenerator:
         meta["precision"] = "bf16" if bf16 else "fp32"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16)
-        joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses))
+        # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
+        joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
             p, r = np.asarray(poses[part]), root[part]
             j = skeleton.smpl_to_joints(p, r)

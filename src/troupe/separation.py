@@ -2,7 +2,8 @@
 
 Dimension legend: ``n`` dancers, ``t`` frames. :func:`resolve_collisions` works on floor paths
 (n, t, 2) metres; :func:`separate_bodies` on world joints (n, t, 24, 3) with their root
-translation, and reads and writes a scratch array (:mod:`troupe.spill`) in blocks.
+translation, and reads and writes a scratch array (:mod:`troupe.spill`, best laid out frame-major) in
+blocks of frames.
 """
 
 from __future__ import annotations
@@ -94,21 +95,30 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
         np.add.at(push, (j, f), 0.5 * step * unit)
         push = gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 3.0
         root[..., [0, 2]] += push.astype(root.dtype)
-        pushed = np.flatnonzero(np.abs(push).max(axis=(1, 2)) > 0)
-        for start in range(0, len(pushed), 256):
-            part = pushed[start:start + 256]
-            block = np.asarray(joints[part])
-            block[..., [0, 2]] += push[part][:, :, None, :].astype(joints.dtype)
-            joints[part] = block
-            spill.release(joints)
+        _shift_in_blocks(joints, push)
     return joints, root
+
+
+def _shift_in_blocks(joints: np.ndarray, push: np.ndarray) -> None:
+    """Add the floor shifts ``push`` (n, t, 2) m to every joint of ``joints`` (n, t, 24, 3) in place,
+    only on frames where some dancer moves, a block of frames (about 16 MB) at a time."""
+    moved = np.flatnonzero(np.abs(push).max(axis=(0, 2)) > 0)
+    per_frame = joints.shape[0] * skeleton.NUM_JOINTS * 3 * joints.dtype.itemsize
+    step = max(1, (16 << 20) // max(per_frame, 1))
+    for start in range(0, len(moved), step):
+        fr = moved[start:start + step]
+        block = np.asarray(joints[:, fr])
+        block[..., [0, 2]] += push[:, fr][:, :, None, :].astype(joints.dtype)
+        joints[:, fr] = block
+        spill.release(joints)
 
 
 def _hits_in_blocks(joints: np.ndarray, who: np.ndarray, frames: np.ndarray, find) -> np.ndarray:
     """``find`` (intersecting_pairs) over dancers ``who`` and ``frames`` of ``joints``, read in blocks of
     frames so that at most about 16 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
     ``joints``' own indices."""
-    per_frame = len(who) * skeleton.NUM_JOINTS * 3 * 8
+    # each frame read holds every dancer's joints, then a float64 copy of those in ``who``
+    per_frame = (joints.shape[0] * joints.dtype.itemsize + len(who) * 8) * skeleton.NUM_JOINTS * 3
     step = max(1, (16 << 20) // max(per_frame, 1))
     out = []
     for start in range(0, len(frames), step):

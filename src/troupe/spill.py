@@ -23,25 +23,35 @@ import numpy as np
 SPILL_DANCER_FRAMES = 2_000_000
 
 
-def scratch(shape: tuple[int, ...], dtype=np.float32, folder: str | None = None) -> np.memmap:
+def scratch(shape: tuple[int, ...], dtype=np.float32, folder: str | None = None, major_axis: int = 0) -> np.memmap:
     """A zero-filled memory-mapped array on an unlinked file in ``folder`` (default: the temp folder,
-    ``$TROUPE_TMP`` if set)."""
+    ``$TROUPE_TMP`` if set).
+
+    ``major_axis`` is the axis laid out outermost in the file (a view with ``shape`` is returned
+    either way). Choose the axis the array is read along: reading a file-backed mapping maps the
+    pages *around* each page read too (the kernel's fault-around, 64 KB), so reading one frame of
+    every dancer from a dancer-major (n, t, ...) file puts almost the whole file in the resident
+    set, while from a frame-major file it reads one contiguous block.
+    """
+    if not 0 <= major_axis < len(shape):
+        raise ValueError(f"major_axis {major_axis} out of range for shape {shape}")
     folder = folder or os.environ.get("TROUPE_TMP") or tempfile.gettempdir()
     fd, name = tempfile.mkstemp(prefix="troupe-scratch-", suffix=".bin", dir=folder)
     try:
         size = int(np.prod(shape)) * np.dtype(dtype).itemsize
         os.ftruncate(fd, max(size, 1))
+        stored = (shape[major_axis],) + tuple(shape[:major_axis]) + tuple(shape[major_axis + 1:])
         with open(fd, "r+b", closefd=False) as fh:
-            arr = np.memmap(fh, dtype=dtype, mode="r+", shape=shape)
+            arr = np.memmap(fh, dtype=dtype, mode="r+", shape=stored)
     finally:
         os.close(fd)
         os.unlink(name)
-    return arr
+    return np.moveaxis(arr, 0, major_axis) if major_axis else arr
 
 
-def allocate(shape: tuple[int, ...], spill: bool, dtype=np.float32) -> np.ndarray:
-    """Zeros of ``shape``: in memory, or a :func:`scratch` array when ``spill``."""
-    return scratch(shape, dtype) if spill else np.zeros(shape, dtype)
+def allocate(shape: tuple[int, ...], spill: bool, dtype=np.float32, major_axis: int = 0) -> np.ndarray:
+    """Zeros of ``shape``: in memory, or a :func:`scratch` array (laid out ``major_axis`` first) when ``spill``."""
+    return scratch(shape, dtype, major_axis=major_axis) if spill else np.zeros(shape, dtype)
 
 
 def release(*arrays: np.ndarray) -> None:
