@@ -121,3 +121,15 @@ def test_siren_initialisation_bounds():
     assert float(first.detach().abs().max()) <= 1 / 10
     assert float(second.detach().abs().max()) <= math.sqrt(6 / 512) / 30
     assert mlp(torch.randn(4, 10)).shape == (4, 3)
+
+
+def test_quadrature_curve_adds_the_cosine_of_the_same_phase():
+    z = _params()
+    both = periodic_curve(z, 50, quadrature=True)
+    assert both.shape == (2, 50, 8)
+    torch.testing.assert_close(both[..., :4], periodic_curve(z, 50))
+    t = torch.arange(50.0)[:, None]
+    cos = z.amp[:, None] * torch.cos(2 * math.pi * (z.freq[:, None] * t - z.shift[:, None]))
+    torch.testing.assert_close(both[..., 4:], cos)
+    # sin and cos parts (offset removed) lie on a circle of radius A: the paper's phase manifold
+    torch.testing.assert_close((both[..., :4] - z.offset[:, None]).hypot(both[..., 4:]), z.amp.abs()[:, None].expand(2, 50, 4))

@@ -24,6 +24,7 @@ import torch
 
 from troupe import __version__
 from troupe.config import ModelConfig
+from troupe.model.layers import BEAT_PHASE_DIM
 
 
 def matmul_peak_gflops(size: int = 2048, reps: int = 8, dtype: torch.dtype = torch.float32) -> float:
@@ -50,7 +51,8 @@ def flops_per_dancer_frame(c: ModelConfig) -> float:
     """
     w, t, k = c.width, c.window, c.neighbours
     block = 4 * w * w + 2 * w * w + 2 * w * c.ff + 2 * t * w + 2 * t * w  # self, cross q/out, ff, attention
-    decoder = c.blocks * (block + c.phase_channels * w) + c.phase_channels * w + w * c.motion_dim
+    curve = c.phase_channels * (2 if c.quadrature else 1)  # decoder input width
+    decoder = c.blocks * (block + curve * w) + curve * w + w * c.motion_dim
     mem = t + k
     gblock = 4 * w * w + 2 * w * w + 2 * w * w * mem / t + 2 * w * c.ff + 2 * t * w + 2 * mem * w
     local_in = (c.motion_dim - 3 - 4) * w
@@ -67,7 +69,7 @@ def flops_per_window(c: ModelConfig) -> float:
     (norms, activations, the rFFT) are left out.
     """
     w, t, d = c.width, c.window, c.phase_channels
-    per_frame = c.music_dim * w  # embedding
+    per_frame = (c.music_dim + (BEAT_PHASE_DIM if c.beat_phase else 0)) * w  # embedding
     per_frame += c.blocks * (4 * w * w + 2 * t * w + 2 * w * c.ff)  # prior encoder blocks
     per_frame += c.conv_kernel * (w * w + w * d)  # the two temporal convolutions
     per_frame += c.blocks * 2 * w * w  # the decoder's music keys and values

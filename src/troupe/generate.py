@@ -41,7 +41,7 @@ from troupe.errors import TroupeError
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE
-from troupe.model.phase import PhaseParams, periodic_curve, phase_features, wrap_cycles
+from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
 
@@ -305,7 +305,7 @@ class DanceGenerator:
                     zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
                     tick = time.perf_counter()
                     with self._precision(bf16):
-                        local = model.decoder(periodic_curve(zc, w), kv).float()  # normalised (1, c, w, D)
+                        local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     with self._precision(bf16):
                         v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])

@@ -14,8 +14,10 @@ version, and loads with ``torch.load(weights_only=True)``: see :func:`load_check
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -39,6 +41,21 @@ log = logging.getLogger(__name__)
 
 #: Windows sampled to fit the motion normaliser (more gives no visible change).
 NORMALIZER_WINDOWS = 2048
+
+
+SCHEDULES: tuple[str, ...] = ("constant", "cosine")
+
+
+def lr_factor(step: int, schedule: str, warmup: int, total: int, floor: float) -> float:
+    """Multiplier of the base learning rate at optimizer step ``step`` (see :class:`OptimConfig`)."""
+    if schedule not in SCHEDULES:
+        raise TroupeError(f"unknown learning-rate schedule {schedule!r}; choose from {', '.join(SCHEDULES)}")
+    if warmup > 0 and step < warmup:
+        return (step + 1) / warmup
+    if schedule == "constant":
+        return 1.0
+    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
 class PDVAEModule(L.LightningModule):
@@ -82,7 +99,13 @@ class PDVAEModule(L.LightningModule):
 
     def configure_optimizers(self):
         o = self.cfg.optim
-        return torch.optim.Adam(self.model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
+        opt = torch.optim.Adam(self.model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
+        if o.schedule == "constant" and o.warmup_steps == 0:
+            return opt
+        factor = functools.partial(lr_factor, schedule=o.schedule, warmup=o.warmup_steps, total=o.max_steps,
+                                   floor=o.min_lr_fraction)
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["troupe"] = {"version": __version__, "config": self.cfg.to_dict(),
@@ -159,6 +182,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
           precision: str = "32-true", progress: bool = True) -> TrainResult:
     """Train (or resume) a PDVAE run in folder ``out`` on the dataset at ``data``."""
     out = Path(out)
+    lr_factor(0, cfg.optim.schedule, cfg.optim.warmup_steps, cfg.optim.max_steps, cfg.optim.min_lr_fraction)
     ckpt_path = _check_run_dir(out, resume, overwrite)
     if resume:
         saved = json.loads((out / "config.json").read_text())

@@ -21,8 +21,9 @@ KV = tuple[torch.Tensor, torch.Tensor]
 class Decoder(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
-        self.curve_in = nn.Linear(cfg.phase_channels, cfg.width)
-        self.skips = nn.ModuleList(nn.Linear(cfg.phase_channels, cfg.width) for _ in range(cfg.blocks))
+        curve_dim = cfg.phase_channels * (2 if cfg.quadrature else 1)  # see ModelConfig.quadrature
+        self.curve_in = nn.Linear(curve_dim, cfg.width)
+        self.skips = nn.ModuleList(nn.Linear(curve_dim, cfg.width) for _ in range(cfg.blocks))
         self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout) for _ in range(cfg.blocks))
         self.norm = nn.LayerNorm(cfg.width)
         self.head = nn.Linear(cfg.width, cfg.motion_dim)
@@ -32,7 +33,7 @@ class Decoder(nn.Module):
         return [block.cross_attn.project_kv(music) for block in self.blocks]
 
     def forward(self, curve: torch.Tensor, music_kv: list[KV]) -> torch.Tensor:
-        """Periodic curve (b, m, t, d) -> normalised motion (b, m, t, motion_dim)."""
+        """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim)."""
         h = self.curve_in(curve)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         for block, skip, kv in zip(self.blocks, self.skips, music_kv):

@@ -134,16 +134,61 @@ class DecoderBlock(nn.Module):
         return x + self.drop(self.ff(self.norm3(x)))
 
 
-class MusicEmbedding(nn.Module):
-    """Normalised music features (b, s, f) -> embeddings (b, s, c) with position codes."""
+#: Beat-phase features per frame: sin and cos of one and of two cycles per beat.
+BEAT_PHASE_DIM = 4
+#: Beat interval (frames) assumed when a window holds fewer than two beats (120 bpm at 30 fps).
+DEFAULT_BEAT_INTERVAL = 15.0
 
-    def __init__(self, music_dim: int, width: int, dropout: float):
+
+def beat_phase_features(beats: torch.Tensor, default_interval: float = DEFAULT_BEAT_INTERVAL) -> torch.Tensor:
+    """Where each frame lies between beats: beat indicators (..., t) -> features (..., t, 4).
+
+    ``beats`` is the music features' beat column (1.0 on beat frames). The beat phase
+    ``phi`` is 0 on a beat and rises linearly to 1 at the next one; before the first beat and
+    after the last it is extrapolated with the window's mean beat interval. Returns
+    ``(sin 2 pi phi, cos 2 pi phi, sin 4 pi phi, cos 4 pi phi)``; all zeros where the window
+    has no beat. It depends only on the neighbouring beats, so overlapping windows agree.
+    """
+    on = beats > 0.5
+    t = on.shape[-1]
+    dtype = beats.dtype if beats.is_floating_point() else torch.float32
+    idx = torch.arange(t, device=beats.device, dtype=dtype).expand(on.shape)
+    far = float(10 * t + 10)
+    prev = torch.where(on, idx, torch.full_like(idx, -far)).cummax(-1).values
+    nxt = torch.where(on, idx, torch.full_like(idx, far)).flip(-1).cummin(-1).values.flip(-1)
+    count = on.sum(-1, keepdim=True).to(dtype)
+    first = torch.where(on, idx, torch.full_like(idx, far)).amin(-1, keepdim=True)
+    last = torch.where(on, idx, torch.full_like(idx, -far)).amax(-1, keepdim=True)
+    mean_iv = torch.where(count >= 2, (last - first) / (count - 1).clamp_min(1.0),
+                          torch.full_like(count, default_interval))
+    has_prev, has_next = prev > -far / 2, nxt < far / 2
+    interval = torch.where(has_prev & has_next & (nxt > prev), nxt - prev, mean_iv.expand(on.shape))
+    phi = torch.where(has_prev, (idx - prev) / interval, 1.0 - (nxt - idx) / interval)
+    ang = 2 * math.pi * phi
+    feats = torch.stack((ang.sin(), ang.cos(), (2 * ang).sin(), (2 * ang).cos()), dim=-1)
+    return feats * (count > 0).to(dtype)[..., None]
+
+
+class MusicEmbedding(nn.Module):
+    """Normalised music features (b, s, f) -> embeddings (b, s, c) with position codes.
+
+    With ``beat_phase`` the beat-phase features of the raw beat column (see
+    :func:`beat_phase_features`) are projected and added too.
+    """
+
+    def __init__(self, music_dim: int, width: int, dropout: float, beat_phase: bool = False):
         super().__init__()
         self.proj = nn.Linear(music_dim, width)
+        self.beat_proj = nn.Linear(BEAT_PHASE_DIM, width) if beat_phase else None
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, music: torch.Tensor) -> torch.Tensor:
+    def forward(self, music: torch.Tensor, beats: torch.Tensor | None = None) -> torch.Tensor:
+        """``music`` (b, s, f) normalised; ``beats`` (b, s) the raw beat column, needed with ``beat_phase``."""
         h = self.proj(music)
+        if self.beat_proj is not None:
+            if beats is None:
+                raise ValueError("this music embedding reads the beat column: pass beats")
+            h = h + self.beat_proj(beat_phase_features(beats).to(h.dtype))
         return self.drop(h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype))
 
 

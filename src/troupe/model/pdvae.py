@@ -22,6 +22,7 @@ from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
+from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
@@ -65,7 +66,7 @@ class PDVAE(nn.Module):
             raise ValueError(f"config motion_dim {cfg.motion_dim} does not match the layout's {self.layout.dim}")
         self.motion_norm = Normalizer(cfg.motion_dim)
         self.music_norm = Normalizer(cfg.music_dim)
-        self.music = MusicEmbedding(cfg.music_dim, cfg.width, cfg.dropout)
+        self.music = MusicEmbedding(cfg.music_dim, cfg.width, cfg.dropout, beat_phase=cfg.beat_phase)
         self.encoder = Encoder(cfg)
         self.prior = Prior(cfg)
         self.decoder = Decoder(cfg)
@@ -73,7 +74,12 @@ class PDVAE(nn.Module):
 
     def embed_music(self, music: torch.Tensor) -> torch.Tensor:
         """Raw music features (b, t, f) -> embeddings (b, t, c)."""
-        return self.music(self.music_norm.normalize(music))
+        beats = music[..., FEATURE_SLICES["beats"].start] if self.cfg.beat_phase else None
+        return self.music(self.music_norm.normalize(music), beats)
+
+    def curve(self, z: PhaseParams, frames: int | torch.Tensor) -> torch.Tensor:
+        """The decoder's input for phase params z: (..., t, d), or (..., t, 2d) with quadrature."""
+        return periodic_curve(z, frames, quadrature=self.cfg.quadrature)
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
                 mask: torch.Tensor | None = None) -> PDVAEOutput:
@@ -90,7 +96,7 @@ class PDVAE(nn.Module):
         posterior = self.encoder(target, emb)
         prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
-        recon = self.decoder(periodic_curve(z, t), self.decoder.music_kv(emb))
+        recon = self.decoder(self.curve(z, t), self.decoder.music_kv(emb))
         # global motion from the true local motion (teacher forcing) and the true paths of the
         # neighbours a dancer would see at generation time
         root = motion[..., self.layout.slices["root_trans"]]
@@ -112,7 +118,7 @@ class PDVAE(nn.Module):
     @torch.no_grad()
     def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
         """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim)."""
-        curve = periodic_curve(z, self.cfg.window if frames is None else frames)
+        curve = self.curve(z, self.cfg.window if frames is None else frames)
         return self.motion_norm.denormalize(self.decoder(curve, music_kv))
 
     @torch.no_grad()

@@ -75,16 +75,20 @@ def wrap_cycles(x: torch.Tensor) -> torch.Tensor:
     return torch.remainder(x + 0.5, 1.0) - 0.5
 
 
-def periodic_curve(z: PhaseParams, frames: int | torch.Tensor, start: float = 0.0) -> torch.Tensor:
+def periodic_curve(z: PhaseParams, frames: int | torch.Tensor, start: float = 0.0,
+                   quadrature: bool = False) -> torch.Tensor:
     """``A sin(2 pi (F t - S)) + B`` at t = start, start+1, ... -> (..., t, d).
 
     ``frames`` is a frame count or an explicit tensor of times (frames), so a window
-    can be evaluated anywhere on the curve (e.g. past the training window).
+    can be evaluated anywhere on the curve (e.g. past the training window). With
+    ``quadrature`` the curve is followed by ``A cos(2 pi (F t - S))``: (..., t, 2d).
     """
     t = frames if torch.is_tensor(frames) else torch.arange(frames, device=z.amp.device, dtype=z.amp.dtype) + start
     t = t.to(z.amp.dtype)[:, None]  # (t, 1)
     arg = 2 * math.pi * (z.freq.unsqueeze(-2) * t - z.shift.unsqueeze(-2))
-    return z.amp.unsqueeze(-2) * torch.sin(arg) + z.offset.unsqueeze(-2)
+    amp = z.amp.unsqueeze(-2)
+    curve = amp * torch.sin(arg) + z.offset.unsqueeze(-2)
+    return torch.cat((curve, amp * torch.cos(arg)), dim=-1) if quadrature else curve
 
 
 def phase_features(z: PhaseParams, t: torch.Tensor | None = None) -> torch.Tensor:
