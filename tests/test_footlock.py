@@ -45,6 +45,22 @@ def test_locked_ankle_stays_put_and_nothing_else_changes():
     np.testing.assert_array_equal(new_poses[:, untouched], poses[:, untouched])
 
 
+def test_the_joints_foot_lock_returns_are_the_forward_kinematics_of_its_result():
+    """with_joints saves three forward-kinematics passes; its joints must be those of the new poses."""
+    poses, root = sliding_body(n=3, t=50)
+    root[1, :, 1] += 0.2 * np.sin(np.linspace(0, np.pi, 50))  # out of reach: the pelvis drops too
+    contact = np.zeros((3, 50, 2), bool)
+    contact[:, 5:30, 0] = True
+    contact[1:, 20:45, 1] = True
+    new_poses, new_root, joints = foot_lock(poses, root, contact, with_joints=True)
+    again_poses, again_root = foot_lock(poses, root, contact)
+    np.testing.assert_array_equal(new_poses, again_poses)
+    np.testing.assert_array_equal(new_root, again_root)
+    np.testing.assert_allclose(joints, skeleton.smpl_to_joints(new_poses, new_root), atol=2e-5)
+    free_poses, free_root, free_joints = foot_lock(poses, root, np.zeros_like(contact), with_joints=True)
+    np.testing.assert_allclose(free_joints, skeleton.smpl_to_joints(poses, root), atol=1e-6)
+
+
 def test_blend_weights_ease_in_and_out():
     contact = np.zeros((1, 40), bool)
     contact[0, 15:25] = True

@@ -189,22 +189,25 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 
 
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
-              blend: int = BLEND_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+              blend: int = BLEND_FRAMES, with_joints: bool = False):
     """Hold planted feet (module docstring).
 
     Args:
         smpl_poses: (n, t, 72) axis-angle; root_trans: (n, t, 3) metres.
         contact: per-leg contact (n, t, 2) bool (see :func:`leg_contacts`).
+        with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
+            kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
+            only the solved legs' knees, ankles and toes are recomputed).
 
     Returns:
-        (smpl_poses, root_trans) float32 copies with the locked legs solved.
+        (smpl_poses, root_trans) float32 copies with the locked legs solved (and the joints).
     """
     poses = np.asarray(smpl_poses, np.float32)
     root = np.array(root_trans, np.float32)
     n, t = poses.shape[:2]
     rot = skeleton.axis_angle_to_matrix(torch.from_numpy(poses).reshape(n, t, skeleton.NUM_JOINTS, 3))
     with torch.no_grad():
-        joints, _ = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
+        joints, glob = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
     ankle_idx = [leg[2] for leg in LEGS]
     ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
     flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
@@ -212,22 +215,33 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
     if not weight.any():
-        return poses.copy(), root
+        return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
     target = ankles + weight[..., None] * (held - ankles)
     rest = skeleton.REST_OFFSETS
     reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
-    root[..., 1] -= _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
-    with torch.no_grad():
-        joints, glob = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
-        solved = rot
-        for i, leg in enumerate(LEGS):
-            mask = torch.from_numpy(weight[..., i] > 0)[..., None, None, None]
-            new = two_bone_ik(solved, glob, joints, leg, torch.from_numpy(target[..., i, :]))
-            solved = torch.where(mask, new, solved)
-        aa = skeleton.matrix_to_axis_angle(solved).numpy()  # (n, t, 24, 3)
+    drop = _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
+    root[..., 1] -= drop
     out = poses.reshape(n, t, skeleton.NUM_JOINTS, 3).copy()
-    for i, (hip, knee, ankle, _) in enumerate(LEGS):  # only the solved joints change, bit for bit elsewhere
-        on = weight[..., i] > 0
-        for j in (hip, knee, ankle):
-            out[..., j, :][on] = aa[..., j, :][on]
-    return out.reshape(n, t, -1), root
+    with torch.no_grad():
+        joints[..., 1] -= torch.from_numpy(drop)[..., None]  # a lower pelvis lowers every joint alike
+        off = torch.as_tensor(rest, dtype=rot.dtype)
+        for i, leg in enumerate(LEGS):
+            on = weight[..., i] > 0
+            if not on.any():
+                continue
+            hip, knee, ankle, toe = leg
+            g_on = glob[on]
+            new = two_bone_ik(rot[on], g_on, joints[on], leg, torch.from_numpy(target[..., i, :][on]))
+            # the leg's forward kinematics again, as skeleton.forward_kinematics runs it
+            g_hip = g_on[..., skeleton.PARENTS[hip], :, :] @ new[..., hip, :, :]
+            g_knee = g_hip @ new[..., knee, :, :]
+            j = joints[on]
+            j[..., knee, :] = j[..., hip, :] + torch.einsum("...ab,b->...a", g_hip, off[knee])
+            j[..., ankle, :] = j[..., knee, :] + torch.einsum("...ab,b->...a", g_knee, off[ankle])
+            j[..., toe, :] = j[..., ankle, :] + torch.einsum("...ab,b->...a", g_knee @ new[..., ankle, :, :], off[toe])
+            joints[torch.from_numpy(on)] = j
+            aa = skeleton.matrix_to_axis_angle(new[..., [hip, knee, ankle], :, :]).numpy()  # (k, 3, 3)
+            for col, jt in enumerate((hip, knee, ankle)):  # only the solved joints change, bit for bit elsewhere
+                out[..., jt, :][on] = aa[:, col]
+    result = (out.reshape(n, t, -1), root)
+    return result + ((joints.numpy(),) if with_joints else ())

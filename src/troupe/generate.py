@@ -230,9 +230,9 @@ class DanceGenerator:
             p, r = np.asarray(poses[part]), root[part]
             j = skeleton.smpl_to_joints(p, r)
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
-                p, r = footlock.foot_lock(p, r, footlock.detect_contacts(np.asarray(contacts[part]), j, self.cfg.fps))
+                p, r, j = footlock.foot_lock(p, r, footlock.detect_contacts(np.asarray(contacts[part]), j, self.cfg.fps),
+                                             with_joints=True)
                 poses[part], root[part] = p, r
-                j = skeleton.smpl_to_joints(p, r)
             joints[part] = j
             spill.release(poses, joints, contacts)
         joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))

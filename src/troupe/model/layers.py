@@ -15,6 +15,7 @@ Legend: ``b`` batch (tracks), ``m`` dancers, ``t`` motion frames, ``s`` music fr
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -23,7 +24,17 @@ from torch import nn
 
 
 def sinusoidal_positions(length: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
-    """Fixed sinusoidal position codes (t, c) (Vaswani et al.), defined for any length."""
+    """Fixed sinusoidal position codes (t, c) (Vaswani et al.), defined for any length.
+
+    Cached per (length, width, device, dtype): generation asks for the same codes in every block
+    of every window. The returned tensor is shared: do not modify it in place.
+    """
+    return _positions(int(length), int(width), torch.device(device) if device is not None else torch.device("cpu"),
+                      dtype)
+
+
+@functools.lru_cache(maxsize=64)
+def _positions(length: int, width: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
     pos = torch.arange(length, device=device, dtype=torch.float32)[:, None]
     div = torch.exp(torch.arange(0, width, 2, device=device, dtype=torch.float32) * (-math.log(10000.0) / width))
     out = torch.zeros(length, width, device=device)
