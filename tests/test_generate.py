@@ -95,6 +95,16 @@ def test_same_seed_same_dance_other_seed_other_dance(gen, song):
     assert not np.allclose(a.smpl_poses, c.smpl_poses)
 
 
+def test_the_decode_batch_bounds_memory_but_does_not_change_the_dance(gen, song):
+    """Dancers of one neighbour-graph colour are decoded in batches; how they are split must not
+    matter (each sees only earlier colours' paths)."""
+    kw = dict(dancers=24, seed=5, duration=3.0, precision="fp32", formation_name="grid")
+    a = gen.generate(song, batch=32, **kw)
+    b = gen.generate(song, batch=3, **kw)
+    np.testing.assert_allclose(a.joints, b.joints, atol=1e-4)
+    np.testing.assert_allclose(a.root_trans, b.root_trans, atol=1e-4)
+
+
 def test_errors(gen, song):
     with pytest.raises(TroupeError, match="longer than the music"):
         gen.generate(song, dancers=2, duration=60.0)

@@ -45,6 +45,11 @@ from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
 
+#: Dancers decoded at once (at most; a colour class of the neighbour graph may be smaller). The model's
+#: activations grow with it: with the paper preset, 64 instead of 32 raised peak memory from about 1.45 to
+#: 1.75-2.0 GB at 300 dancers, and bought no speed (7 680 frame rows per matrix product already fill the cores).
+DECODE_BATCH = 32
+
 #: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
 #: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
 CHUNK_DANCER_FRAMES = 16 * 1800
@@ -158,7 +163,7 @@ class DanceGenerator:
 
     # ------------------------------------------------------------------ public API
     def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
-                 formation_name: str | None = None, start: np.ndarray | None = None, batch: int = 64,
+                 formation_name: str | None = None, start: np.ndarray | None = None, batch: int = DECODE_BATCH,
                  progress: bool = False, max_dancers: int = MAX_DANCERS,
                  max_seconds: float = MAX_MUSIC_SECONDS,
                  on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,

@@ -80,7 +80,7 @@ def _every(text: str) -> float | str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
-    from troupe.generate import PRECISIONS
+    from troupe.generate import DECODE_BATCH, PRECISIONS
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
@@ -104,7 +104,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where supported)")
-    p.add_argument("--batch", type=positive_int, default=64, help="dancers decoded at once (default 64)")
+    p.add_argument("--batch", type=positive_int, default=DECODE_BATCH,
+                   help=f"dancers decoded at once (default {DECODE_BATCH}; more uses more memory)")
     p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,
                    help=f"refuse more dancers than this (default {MAX_DANCERS})")
     p.add_argument("--max-seconds", type=seconds, default=MAX_MUSIC_SECONDS,
