@@ -36,6 +36,7 @@ bench: venv
 	$(BIN)/python benchmarks/synth.py --out benchmarks/results/synth.json
 	$(BIN)/python benchmarks/train.py --out benchmarks/results/train.json
 	$(BIN)/python benchmarks/generate.py --out benchmarks/results/generate.json
+	$(BIN)/python benchmarks/memory.py --dancers 100 10000 --out benchmarks/results/memory.json
 	$(BIN)/python benchmarks/evaluate.py --out benchmarks/results/evaluate.json
 	$(BIN)/python benchmarks/render.py --out benchmarks/results/render.json
 	$(BIN)/troupe data synth --out data/synth --groups 100 --seed 0 --quiet --overwrite
