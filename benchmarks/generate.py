@@ -2,9 +2,10 @@
 
 Each configuration (preset, precision, dancers, seconds) runs in a fresh subprocess so its peak
 resident memory (ru_maxrss) is its own. Models have random weights (fitted normalisers are not
-needed for speed). Measures this machine's fp32 and bf16 matmul peaks and reports, per run,
+needed for speed). Measures this machine's fp32 and bf16 matmul peaks (best single product and sustained
+over 2 s: ``troupe.bench.measure_peaks``) and reports, per run,
 dancer-frames per second end to end, the share of the time in the model's forward passes and
-the GFLOP/s reached there against the peak of the precision used (FLOP account:
+the GFLOP/s reached there against both peaks of the precision used (FLOP account:
 ``troupe.bench.flop_account``). Writes JSON. Usage:
 
     python benchmarks/generate.py [--presets tiny paper] [--precisions fp32 bf16] [--dancers 1 10 100 1000]
@@ -21,8 +22,6 @@ import argparse
 import json
 import subprocess
 import sys
-
-import torch
 
 from troupe import __version__, bench
 from troupe.config import preset
@@ -61,13 +60,15 @@ print(json.dumps({"wall_s": wall, "peak_rss_mb": resource.getrusage(resource.RUS
 """
 
 
-def run_child(name: str, precision: str, n: int, seconds: float, compiled: bool, peaks: dict) -> dict:
+def run_child(name: str, precision: str, n: int, seconds: float, compiled: bool, peaks: dict,
+              sustained: dict) -> dict:
     proc = subprocess.run([sys.executable, "-c", CHILD, name, precision, str(n), str(seconds), str(int(compiled))],
                           capture_output=True, text=True, check=True)
     r = json.loads(proc.stdout.strip().splitlines()[-1])
     row = {"preset": name, "precision": precision, "compiled": compiled, "dancers": n, "seconds": seconds,
            "peak_rss_mb": round(r["peak_rss_mb"], 1),
-           **bench.timing_row(r["flops"], n * r["frames"], r["wall_s"], r["model_s"], peaks[precision])}
+           **bench.timing_row(r["flops"], n * r["frames"], r["wall_s"], r["model_s"], peaks[precision],
+                              sustained[precision])}
     if compiled:
         row["first_run_with_compilation_s"] = round(r["compile_run_s"], 1)
     return row
@@ -84,9 +85,8 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also time torch.compile (paper, 100 x 10 s)")
     parser.add_argument("--out", default="benchmarks/results/generate.json")
     args = parser.parse_args()
-    peaks = {"fp32": bench.matmul_peak_gflops()}
-    if bf16_supported():
-        peaks["bf16"] = bench.matmul_peak_gflops(dtype=torch.bfloat16)
+    measured = bench.measure_peaks(bf16_supported())
+    peaks, sustained = measured["best"], measured["sustained"]
     precisions = [p for p in args.precisions if p in peaks]
     rows = []
     for name in args.presets:
@@ -97,14 +97,14 @@ def main() -> None:
                         rows.append({"preset": name, "precision": precision, "dancers": n, "seconds": seconds,
                                      "skipped": True})
                         continue
-                    rows.append(run_child(name, precision, n, seconds, False, peaks))
+                    rows.append(run_child(name, precision, n, seconds, False, peaks, sustained))
                     print(json.dumps({k: v for k, v in rows[-1].items() if k != "flops"}), flush=True)
     if args.compile:
         for precision in precisions:
-            rows.append(run_child("paper", precision, 100, 10.0, True, peaks))
+            rows.append(run_child("paper", precision, 100, 10.0, True, peaks, sustained))
             print(json.dumps({k: v for k, v in rows[-1].items() if k != "flops"}), flush=True)
     out = {"benchmark": "generate", "troupe_version": __version__, "machine": bench.machine_info(),
-           "matmul_peak_gflops": {k: round(v, 1) for k, v in peaks.items()},
+           "matmul_peak_gflops": peaks, "matmul_sustained_gflops": sustained,
            "flops_per_dancer_frame": {p: bench.flops_per_dancer_frame(preset(p).model) for p in args.presets},
            "results": rows}
     bench.write_json(args.out, out)

@@ -1,9 +1,11 @@
 """``troupe bench``: how fast generation runs on this machine, against the machine's own limit.
 
-Measures the fp32 (and, where the CPU has it, bf16) matmul peak, then times generation with a
+Measures the fp32 (and, where the CPU has it, bf16) matmul peak, both as the best single product
+(a shared machine's fastest burst) and sustained over two seconds of back-to-back products (what a
+run of seconds gets; it was half the best for bf16 here), then times generation with a
 checkpoint (or a preset with random weights) for a few dancer counts in each precision. Each
 row gives dancer-frames per second end to end, the share of the time spent in the model's
-forward passes, and the GFLOP/s reached there against the peak of the precision it ran in,
+forward passes, and the GFLOP/s reached there against both peaks of the precision it ran in,
 from the FLOP account of :func:`flop_account`: the per-window work (music embedding, prior,
 the decoder's music keys/values: :func:`flops_per_window`) once per window of music, and the
 decoder and global motion predictor per decoded dancer-frame (:func:`flops_per_dancer_frame`).
@@ -30,7 +32,8 @@ from troupe.model.layers import BEAT_PHASE_DIM
 def matmul_peak_gflops(size: int = 2048, reps: int = 8, dtype: torch.dtype = torch.float32) -> float:
     """Best-of matmul throughput (GFLOP/s) of size x size matrices in ``dtype``, over ``size`` and
     twice ``size`` after three untimed products (oneDNN picks its bf16 kernels, AMX where the CPU
-    has it, on the first calls; timing them would understate the peak)."""
+    has it, on the first calls; timing them would understate the peak). On a shared machine this
+    catches the fastest bursts; :func:`matmul_sustained_gflops` is what a run of seconds gets."""
     best = 0.0
     for n in (size, 2 * size):
         a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
@@ -41,6 +44,19 @@ def matmul_peak_gflops(size: int = 2048, reps: int = 8, dtype: torch.dtype = tor
             a @ b
             best = max(best, 2 * n ** 3 / (time.perf_counter() - t0) / 1e9)
     return best
+
+
+def matmul_sustained_gflops(size: int = 2048, seconds: float = 2.0, dtype: torch.dtype = torch.float32) -> float:
+    """Matmul throughput (GFLOP/s) of back-to-back size x size products in ``dtype`` over at least
+    ``seconds`` (after three untimed ones): the rate a workload lasting seconds can expect here."""
+    a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
+    for _ in range(3):
+        a @ b
+    done, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or done < 3:
+        a @ b
+        done += 1
+    return 2 * size ** 3 * done / (time.perf_counter() - t0) / 1e9
 
 
 def flops_per_dancer_frame(c: ModelConfig) -> float:
@@ -90,14 +106,25 @@ def flop_account(c: ModelConfig, dancers: int, frames: int) -> dict:
             "dancer_flops": decoded * per_df, "total_flops": windows * per_window + decoded * per_df}
 
 
-def timing_row(account: dict, dancer_frames: int, wall_s: float, model_s: float, peak_gflops: float) -> dict:
+def measure_peaks(bf16: bool) -> dict[str, dict[str, float]]:
+    """This machine's matmul peaks, GFLOP/s: {"best": {"fp32": .., "bf16": ..}, "sustained": {...}}
+    (bf16 only when ``bf16``); see :func:`matmul_peak_gflops` and :func:`matmul_sustained_gflops`."""
+    dtypes = {"fp32": torch.float32, **({"bf16": torch.bfloat16} if bf16 else {})}
+    return {"best": {k: round(matmul_peak_gflops(dtype=d), 1) for k, d in dtypes.items()},
+            "sustained": {k: round(matmul_sustained_gflops(dtype=d), 1) for k, d in dtypes.items()}}
+
+
+def timing_row(account: dict, dancer_frames: int, wall_s: float, model_s: float, peak_gflops: float,
+               sustained_gflops: float | None = None) -> dict:
     """One benchmark row: end-to-end rate, the model's share of the wall time and its GFLOP/s against
-    ``peak_gflops``, from a :func:`flop_account`."""
+    ``peak_gflops`` (and ``sustained_gflops``), from a :func:`flop_account`."""
     model_gflops = account["total_flops"] / model_s / 1e9
-    return {"wall_s": round(wall_s, 3), "dancer_frames_per_s": round(dancer_frames / wall_s, 1),
-            "model_s": round(model_s, 3), "model_share_of_wall": round(model_s / wall_s, 3),
-            "model_gflops": round(model_gflops, 1), "fraction_of_peak": round(model_gflops / peak_gflops, 3),
-            "flops": account}
+    row = {"wall_s": round(wall_s, 3), "dancer_frames_per_s": round(dancer_frames / wall_s, 1),
+           "model_s": round(model_s, 3), "model_share_of_wall": round(model_s / wall_s, 3),
+           "model_gflops": round(model_gflops, 1), "fraction_of_peak": round(model_gflops / peak_gflops, 3)}
+    if sustained_gflops:
+        row["fraction_of_sustained_peak"] = round(model_gflops / sustained_gflops, 3)
+    return {**row, "flops": account}
 
 
 def machine_info() -> dict:
@@ -133,9 +160,8 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
     frames = int(round(seconds * cfg.fps))
     feats = MusicFeatures(np.random.default_rng(0).standard_normal((frames, cfg.music_dim)).astype(np.float32),
                           np.arange(0, frames, 15), cfg.fps, 120.0, seconds)
-    peaks = {"fp32": matmul_peak_gflops()}
-    if bf16_supported():
-        peaks["bf16"] = matmul_peak_gflops(dtype=torch.bfloat16)
+    measured = measure_peaks(bf16_supported())
+    peaks, sustained = measured["best"], measured["sustained"]
     rows = []
     for precision in dict.fromkeys(resolve_precision(p) for p in precisions):
         if precision not in peaks:  # bf16 asked for on a CPU without it: emulated, not worth timing
@@ -147,9 +173,9 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
             wall = time.perf_counter() - t0
             rows.append({"precision": precision, "dancers": n, "seconds": seconds,
                          **timing_row(flop_account(cfg, n, frames), n * frames, wall, gen.last_timing["model_s"],
-                                      peaks[precision])})
+                                      peaks[precision], sustained[precision])})
     return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name or "random",
-            "machine": machine_info(), "matmul_peak_gflops": {k: round(v, 1) for k, v in peaks.items()},
+            "machine": machine_info(), "matmul_peak_gflops": peaks, "matmul_sustained_gflops": sustained,
             "flops_per_dancer_frame": flops_per_dancer_frame(cfg), "flops_per_window": flops_per_window(cfg),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1), "results": rows}
 
@@ -169,12 +195,13 @@ def cmd_bench(args: argparse.Namespace) -> None:
     precisions = ("fp32", "bf16") if args.precision == "both" else (args.precision,)
     result = run(args.checkpoint, tuple(args.dancers), args.seconds, precisions, model=model)
     peaks = ", ".join(f"{k} {v} GFLOP/s" for k, v in result["matmul_peak_gflops"].items())
-    print(f"matmul peak on this machine: {peaks}")
+    sustained = ", ".join(f"{k} {v}" for k, v in result["matmul_sustained_gflops"].items())
+    print(f"matmul peak on this machine: {peaks} (best single product); sustained over 2 s: {sustained}")
     for r in result["results"]:
         print(f"{r['precision']:>5} {r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
               f"{r['dancer_frames_per_s']:.0f} dancer-frames/s; model {100 * r['model_share_of_wall']:.0f} % of the "
               f"time at {r['model_gflops']:.0f} GFLOP/s ({100 * r['fraction_of_peak']:.0f} % of the {r['precision']} "
-              f"peak)")
+              f"peak, {100 * r['fraction_of_sustained_peak']:.0f} % of the sustained one)")
     if args.out:
         write_json(args.out, result)
         print(f"wrote {args.out}")
