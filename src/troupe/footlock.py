@@ -230,12 +230,11 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
             if not on.any():
                 continue
             hip, knee, ankle, toe = leg
-            g_on = glob[on]
-            new = two_bone_ik(rot[on], g_on, joints[on], leg, torch.from_numpy(target[..., i, :][on]))
+            g_on, j = glob[on], joints[on]  # copies: j is updated below and written back
+            new = two_bone_ik(rot[on], g_on, j, leg, torch.from_numpy(target[..., i, :][on]))
             # the leg's forward kinematics again, as skeleton.forward_kinematics runs it
             g_hip = g_on[..., skeleton.PARENTS[hip], :, :] @ new[..., hip, :, :]
             g_knee = g_hip @ new[..., knee, :, :]
-            j = joints[on]
             j[..., knee, :] = j[..., hip, :] + torch.einsum("...ab,b->...a", g_hip, off[knee])
             j[..., ankle, :] = j[..., knee, :] + torch.einsum("...ab,b->...a", g_knee, off[ankle])
             j[..., toe, :] = j[..., ankle, :] + torch.einsum("...ab,b->...a", g_knee @ new[..., ankle, :, :], off[toe])

@@ -99,12 +99,20 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
     return joints, root
 
 
+#: Bytes of joints a frame block may hold in memory.
+BLOCK_BYTES = 16 << 20
+
+
+def _frames_per_block(bytes_per_frame: int) -> int:
+    """Frames per block so that a block holds at most :data:`BLOCK_BYTES` (at least one frame)."""
+    return max(1, BLOCK_BYTES // max(bytes_per_frame, 1))
+
+
 def _shift_in_blocks(joints: np.ndarray, push: np.ndarray) -> None:
     """Add the floor shifts ``push`` (n, t, 2) m to every joint of ``joints`` (n, t, 24, 3) in place,
     only on frames where some dancer moves, a block of frames (about 16 MB) at a time."""
     moved = np.flatnonzero(np.abs(push).max(axis=(0, 2)) > 0)
-    per_frame = joints.shape[0] * skeleton.NUM_JOINTS * 3 * joints.dtype.itemsize
-    step = max(1, (16 << 20) // max(per_frame, 1))
+    step = _frames_per_block(joints.shape[0] * skeleton.NUM_JOINTS * 3 * joints.dtype.itemsize)
     for start in range(0, len(moved), step):
         fr = moved[start:start + step]
         block = np.asarray(joints[:, fr])
@@ -118,8 +126,7 @@ def _hits_in_blocks(joints: np.ndarray, who: np.ndarray, frames: np.ndarray, fin
     frames so that at most about 16 MB of joints are in memory -> (k, 3) rows (frame, i, j) in
     ``joints``' own indices."""
     # each frame read holds every dancer's joints, then a float64 copy of those in ``who``
-    per_frame = (joints.shape[0] * joints.dtype.itemsize + len(who) * 8) * skeleton.NUM_JOINTS * 3
-    step = max(1, (16 << 20) // max(per_frame, 1))
+    step = _frames_per_block((joints.shape[0] * joints.dtype.itemsize + len(who) * 8) * skeleton.NUM_JOINTS * 3)
     out = []
     for start in range(0, len(frames), step):
         fr = frames[start:start + step]
