@@ -146,3 +146,27 @@ def test_tiny_model_overfits_one_batch(small_dataset):
 
 
 OVERFIT_STEPS = 450
+
+
+def test_dropout_matches_nn_dropout_in_distribution():
+    from troupe.model.layers import Dropout
+
+    drop = Dropout(0.1).train()
+    x = torch.ones(1000, 1000, requires_grad=True)
+    torch.manual_seed(0)
+    y = drop(x)
+    kept = y != 0
+    assert abs(kept.float().mean().item() - 0.9) < 0.002  # 1e6 draws: std of the mean 3e-4
+    assert torch.allclose(y[kept], torch.full_like(y[kept], 1 / 0.9))
+    assert abs(y.mean().item() - 1.0) < 0.005  # expectation kept
+    y.sum().backward()
+    assert torch.equal(x.grad, kept.float() / 0.9)  # gradient flows through kept values only
+    # rows are not all alike: the mask is not one pattern repeated
+    assert (kept[0] != kept[1]).any()
+    torch.manual_seed(0)
+    assert torch.equal(drop(torch.ones(1000, 1000)) != 0, kept)  # seeded by the global generator
+    drop.eval()
+    assert drop(x) is x
+    assert Dropout(0.0).train()(x) is x
+    with pytest.raises(ValueError, match="dropout probability"):
+        Dropout(1.0)

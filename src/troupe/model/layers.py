@@ -6,7 +6,8 @@ values by broadcasting instead of copying them.
 
 Dropout is applied to every block's residual branches, not to the attention weights:
 attention-weight dropout forces PyTorch's slow "math" attention path and drew a
-(b, m, h, t, s) random mask per layer, a third of a CPU training step.
+(b, m, h, t, s) random mask per layer, a third of a CPU training step. The residual
+dropout itself is :class:`Dropout`, whose mask is cheaper to draw than ``nn.Dropout``'s.
 
 Legend: ``b`` batch (tracks), ``m`` dancers, ``t`` motion frames, ``s`` music frames,
 ``c`` width, ``h`` heads, ``e`` head size. Queries may carry extra leading dims
@@ -41,6 +42,35 @@ def _positions(length: int, width: int, device: torch.device, dtype: torch.dtype
     out[:, 0::2] = torch.sin(pos * div)
     out[:, 1::2] = torch.cos(pos * div[: width // 2])
     return out.to(dtype)
+
+
+class Dropout(nn.Module):
+    """Inverted dropout, a drop-in for ``nn.Dropout(p)`` (no parameters, identity in eval mode).
+
+    The keep mask is read from 16-bit slices of 64-bit random integers instead of a Bernoulli
+    draw per element: on this project's 2-core CPU, ``nn.Dropout``'s ``bernoulli_`` was a fifth
+    of a tiny-preset training step (2.9 ms against 0.85 ms per (48, 120, 64) activation).
+    The drop probability is ``p`` rounded to a multiple of 2^-16; kept values are scaled by
+    1 / (1 - p) so the expectation is unchanged. Seeded by torch's global generator.
+    """
+
+    def __init__(self, p: float):
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = float(p)
+        self._threshold = int(round(self.p * 65536)) - 32768  # int16 values below it are dropped
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        n = x.numel()
+        bits = torch.randint(-(2 ** 63), 2 ** 63 - 1, ((n + 3) // 4,), dtype=torch.int64, device=x.device)
+        keep = bits.view(torch.int16)[:n].view(x.shape) >= self._threshold
+        return x * (keep.to(x.dtype) * (1.0 / (1.0 - self.p)))
+
+    def extra_repr(self) -> str:
+        return f"p={self.p}"
 
 
 def _split_heads(x: torch.Tensor, heads: int) -> torch.Tensor:
@@ -107,7 +137,7 @@ class FeedForward(nn.Sequential):
     """Position-wise MLP c -> ff -> c with GELU."""
 
     def __init__(self, width: int, ff: int, dropout: float):
-        super().__init__(nn.Linear(width, ff), nn.GELU(), nn.Dropout(dropout), nn.Linear(ff, width))
+        super().__init__(nn.Linear(width, ff), nn.GELU(), Dropout(dropout), nn.Linear(ff, width))
 
 
 class EncoderBlock(nn.Module):
@@ -118,7 +148,7 @@ class EncoderBlock(nn.Module):
         self.norm1, self.norm2 = nn.LayerNorm(width), nn.LayerNorm(width)
         self.attn = SelfAttention(width, heads)
         self.ff = FeedForward(width, ff, dropout)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x + self.drop(self.attn(self.norm1(x)))
@@ -137,7 +167,7 @@ class DecoderBlock(nn.Module):
         self.self_attn = SelfAttention(width, heads)
         self.cross_attn = CrossAttention(width, heads)
         self.ff = FeedForward(width, ff, dropout)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
         x = x + self.drop(self.self_attn(self.norm1(x)))
@@ -191,7 +221,7 @@ class MusicEmbedding(nn.Module):
         super().__init__()
         self.proj = nn.Linear(music_dim, width)
         self.beat_proj = nn.Linear(BEAT_PHASE_DIM, width) if beat_phase else None
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, music: torch.Tensor, beats: torch.Tensor | None = None) -> torch.Tensor:
         """``music`` (b, s, f) normalised; ``beats`` (b, s) the raw beat column, needed with ``beat_phase``."""
