@@ -36,12 +36,15 @@ bench: venv
 	$(BIN)/python benchmarks/synth.py --out benchmarks/results/synth.json
 	$(BIN)/python benchmarks/train.py --out benchmarks/results/train.json
 	$(BIN)/python benchmarks/generate.py --out benchmarks/results/generate.json
+	$(BIN)/python benchmarks/kernels.py --out benchmarks/results/kernels.json
 	$(BIN)/python benchmarks/memory.py --dancers 100 10000 --out benchmarks/results/memory.json
 	$(BIN)/python benchmarks/evaluate.py --out benchmarks/results/evaluate.json
 	$(BIN)/python benchmarks/render.py --out benchmarks/results/render.json
 	$(BIN)/troupe data synth --out data/synth --groups 100 --seed 0 --quiet --overwrite
 	$(BIN)/python benchmarks/quality.py --data data/synth --out benchmarks/results/quality.json \
 		--markdown benchmarks/results/quality.md
+	$(BIN)/python benchmarks/songs.py --data data/synth --out benchmarks/results/songs.json \
+		--markdown benchmarks/results/songs.md
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

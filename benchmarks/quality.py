@@ -22,48 +22,22 @@ Writes JSON and a markdown table. Usage:
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, skeleton
+from troupe import __version__, bench
+from troupe.baselines import Baselines
 from troupe.data import gdance
 from troupe.evaluate import COLUMNS, Group, compare, set_features, single_torch_thread
-from troupe.fileio import atomic_path
 from troupe.generate import DanceGenerator
-
-
-def placed(seq: gdance.GroupSequence, n: int, starts: np.ndarray, frames: int, rng: np.random.Generator) -> np.ndarray:
-    """Joints (n, frames, 24, 3) of a training group's dancers moved to ``starts`` (n, 2)."""
-    who = np.arange(seq.num_dancers) if seq.num_dancers >= n else rng.integers(0, seq.num_dancers, n)
-    who = who[:n]
-    idx = np.arange(frames) % seq.num_frames
-    poses, trans = seq.smpl_poses[who][:, idx], seq.root_trans[who][:, idx].copy()
-    trans[..., [0, 2]] += (starts - trans[:, 0, [0, 2]])[:, None, :]
-    return skeleton.smpl_to_joints(poses, trans)
-
-
-def music_signature(seq: gdance.GroupSequence) -> np.ndarray:
-    f = seq.music.features
-    return np.concatenate((f.mean(0), f.std(0)))
 
 
 def baseline_groups(kind: str, train, test, seed: int = 0) -> list[Group]:
     rng = np.random.default_rng(seed)
-    sigs = np.stack([music_signature(s) for s in train])
-    mu, sd = sigs.mean(0), sigs.std(0) + 1e-6
-    out = []
-    for seq in test:
-        if kind == "random":
-            src = train[int(rng.integers(len(train)))]
-        else:
-            d = (((sigs - mu) / sd - (music_signature(seq) - mu) / sd) ** 2).sum(1)
-            src = train[int(np.argmin(d))]
-        joints = placed(src, seq.num_dancers, seq.root_trans[:, 0][:, [0, 2]], seq.num_frames, rng)
-        out.append(Group(seq.name, joints, seq.fps, seq.music.beat_frames))
-    return out
+    base = Baselines(train)
+    return [Group(seq.name, base.dance(kind, seq.music, seq.root_trans[:, 0][:, [0, 2]], seq.num_frames, rng),
+                  seq.fps, seq.music.beat_frames) for seq in test]
 
 
 def model_groups(gen: DanceGenerator, test, dancers: int | None = None, seed: int = 0) -> tuple[list[Group], float]:
@@ -125,10 +99,8 @@ def main() -> None:
               "rows": rows, "scale": scale_rows}
     table = ("## Quality on the synthetic test split\n\n" + markdown(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))
-    for path, text in ((args.out, json.dumps(result, indent=2, default=float) + "\n"), (args.markdown, table)):
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
-            tmp.write_text(text)
+    bench.write_json(args.out, result)
+    bench.write_text(args.markdown, table)
     print(table)
 
 

@@ -135,13 +135,18 @@ def machine_info() -> dict:
 
 def write_json(path: str | os.PathLike, data: dict) -> None:
     """Write a benchmark result as indented JSON, atomically, creating the folder."""
+    write_text(path, json.dumps(data, indent=2, default=float) + "\n")
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write a text file (e.g. a benchmark's markdown table) atomically, creating the folder."""
     from pathlib import Path
 
     from troupe.fileio import atomic_path
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+        tmp.write_text(text)
 
 
 def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), seconds: float = 10.0,
