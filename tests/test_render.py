@@ -12,9 +12,10 @@ import pytest
 import soundfile as sf
 
 from troupe import render, skeleton
-from troupe.errors import TroupeError
+from troupe.camera import Camera, camera_path, draw_order, fit_camera, padded_bounds, project_points, yaw_matrix
 from troupe.cli import main
-from troupe.render import Camera, camera_path, draw_order, fit_camera, project_points, render_video
+from troupe.errors import TroupeError
+from troupe.render import render_video
 
 W, H, T, FPS = 160, 96, 20, 30
 
@@ -91,7 +92,7 @@ def test_orbit_camera_circles_the_group_and_frames_it():
     joints = group_motion(5, frames=90)
     cams = camera_path(joints, "orbit", 320, 180, fps=30)  # a 3 s clip: 45 degrees at 15 degrees/s
     assert len(cams) == 90
-    target = np.add(*render._bounds(joints)) / 2  # the centre of the padded bounds
+    target = np.add(*padded_bounds(joints)) / 2  # the centre of the padded bounds
     heading = [math.degrees(math.atan2(*(c.eye - target)[[0, 2]])) for c in cams]  # 0 on the +z (front) side
     assert heading[0] == pytest.approx(0.0, abs=1e-9)  # starts at the front view
     assert np.diff(heading) == pytest.approx(np.full(89, 15.0 / 30), abs=1e-9)
@@ -102,7 +103,7 @@ def test_orbit_camera_circles_the_group_and_frames_it():
         assert (uv > 0).all() and (uv[..., 0] < 320).all() and (uv[..., 1] < 180).all()
     # a clip over 24 s turns once over its length: half-way, the camera is behind the group
     long = camera_path(group_motion(2, frames=50), "orbit", 320, 180, fps=1)
-    np.testing.assert_allclose(long[25].rotation, long[0].rotation @ render._yaw_matrix(math.pi).T, atol=1e-12)
+    np.testing.assert_allclose(long[25].rotation, long[0].rotation @ yaw_matrix(math.pi).T, atol=1e-12)
 
 
 def test_near_dancer_covers_far_dancer_and_each_has_its_colour():

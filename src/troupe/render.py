@@ -16,16 +16,8 @@ colour, soft shadows on the floor under each pelvis, a floor grid.
 World: metres, y up, floor y = 0 (see :mod:`troupe.constants`). Image: pixels,
 origin at the top-left corner, x right, y down.
 
-Cameras frame all dancers over all frames:
-  * ``"front"``: fixed, on the +z side looking along -z (SMPL's rest pose faces +z,
-    so dancers are seen from the front), raised and pitched 18 degrees down.
-  * ``"top"``: fixed, looks straight down (-y); image up is -z, so the front (+z) of
-    the group is at the bottom of the image.
-  * ``"orbit"``: starts at the front view and circles the group (counter-clockwise
-    seen from above) once over the clip, but never faster than
-    :data:`ORBIT_MAX_DEG_PER_S`, so clips shorter than 24 s turn less than once. It
-    frames the vertical cylinder around the group, so the framing is the same from
-    every side.
+Cameras (fixed front and top views, an orbit; framing every dancer over every frame):
+:mod:`troupe.camera`.
 """
 
 from __future__ import annotations
@@ -35,7 +27,6 @@ import os
 import subprocess
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import imageio_ffmpeg
@@ -51,24 +42,9 @@ from tqdm import tqdm
 
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
+from troupe.camera import CAMERA_NAMES, NEAR, Camera, camera_path, draw_order, padded_bounds
 from troupe.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
-_PITCH = math.radians(18.0)
-#: Fixed camera presets: name -> (viewing direction, world up hint), world 3-vectors.
-CAMERAS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "front": ((0.0, -math.sin(_PITCH), -math.cos(_PITCH)), (0.0, 1.0, 0.0)),
-    "top": ((0.0, -1.0, 0.0), (0.0, 0.0, -1.0)),
-}
-#: Every camera name :func:`render_video` accepts.
-CAMERA_NAMES: tuple[str, ...] = (*CAMERAS, "orbit")
-#: Fastest turn of the orbit camera, degrees per second (one circle per 24 s).
-ORBIT_MAX_DEG_PER_S = 15.0
-_ORBIT_SIDES = 48  # samples of the circle the orbit camera frames
-
-_NOMINAL_FOV = math.radians(40.0)  # vertical field of view that sets the camera distance
-_FILL = 0.92  # fraction of the image the framed group fills in its limiting direction
-_NEAR = 0.05  # metres, near clipping plane
-_BODY_PAD = 0.45  # metres around the joints' bounds: limb radius, head disc, shadow
 
 HEAD_RADIUS = 0.11  # metres, drawn around the head joint pushed 60% further along the neck-head bone
 _SHADOW_RADII = (0.18, 0.26, 0.34, 0.42)  # metres; stacked translucent discs give a soft edge
@@ -93,148 +69,15 @@ BONE_RADII = np.array(
 BONE_SIDES = np.array([{"l_": 1, "r_": -1}.get(JOINT_NAMES[c][:2], 0) for _, c in BONES])  # (B,) +1 left
 
 
-# ----------------------------------------------------------------------------- camera
-@dataclass(frozen=True)
-class Camera:
-    """A pinhole camera.
-
-    ``rotation`` (3, 3): rows are the camera's right, down and forward axes as world
-    unit vectors; ``eye`` (3,): position, metres; ``focal``: focal length, pixels;
-    ``center``: principal point (cx, cy), pixels; ``size``: image (width, height), pixels.
-    """
-
-    rotation: np.ndarray
-    eye: np.ndarray
-    focal: float
-    center: tuple[float, float]
-    size: tuple[int, int]
-
-    def to_camera(self, points: np.ndarray) -> np.ndarray:
-        """World points (..., 3) metres -> camera coordinates (..., 3) metres: x right,
-        y down, z depth along the viewing direction."""
-        return (np.asarray(points, dtype=np.float64) - self.eye) @ self.rotation.T
-
-    def to_pixels(self, cam: np.ndarray) -> np.ndarray:
-        """Camera coordinates (..., 3) -> pixels (..., 2). Depth is clamped to the near plane."""
-        depth = np.maximum(cam[..., 2:3], _NEAR)
-        return self.focal * cam[..., :2] / depth + np.asarray(self.center)
-
-
-def project_points(points: np.ndarray, camera: Camera) -> np.ndarray:
-    """Project world points (..., 3) metres to pixels (..., 2) (origin top-left, y down).
-
-    Points behind the near plane are not meaningful (their depth is clamped)."""
-    return camera.to_pixels(camera.to_camera(points))
-
-
-def _look_rotation(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Viewing direction (3,) and up hint (3,) -> rotation (3, 3) with rows right, down, forward."""
-    f = forward / np.linalg.norm(forward)
-    right = np.cross(f, up)
-    right /= np.linalg.norm(right)
-    return np.stack((right, np.cross(f, right), f))
-
-
-def _frame_points(points: np.ndarray, target: np.ndarray, rot: np.ndarray, width: int, height: int) -> Camera:
-    """The camera with rotation ``rot`` that frames ``points`` (K, 3) around ``target`` (3,).
-
-    The points are viewed at the distance where they fit a 40 degree vertical field
-    of view; focal length and principal point are then set so their projection is
-    centred and fills ``_FILL`` of the image."""
-    q = (points - target) @ rot.T
-    tan_v = math.tan(_NOMINAL_FOV / 2)
-    tan_h = tan_v * width / height
-    dist = max(
-        float(np.max(np.abs(q[:, 0]) / tan_h - q[:, 2])),
-        float(np.max(np.abs(q[:, 1]) / tan_v - q[:, 2])),
-        float(10 * _NEAR - q[:, 2].min()),
-    )
-    eye = target - dist * rot[2]
-    cam = (points - eye) @ rot.T
-    uv = cam[:, :2] / cam[:, 2:3]
-    lo_uv, hi_uv = uv.min(0), uv.max(0)
-    span = np.maximum(hi_uv - lo_uv, 1e-9)
-    focal = _FILL * min(width / span[0], height / span[1])
-    mid = (lo_uv + hi_uv) / 2
-    return Camera(rot, eye, float(focal), (width / 2 - focal * mid[0], height / 2 - focal * mid[1]), (width, height))
-
-
-def _bounds(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Padded bounds (lo, hi) (3,) of all joints (..., 3), extended down to the floor."""
-    pts = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
-    lo, hi = pts.min(0) - _BODY_PAD, pts.max(0) + _BODY_PAD
-    lo[1] = min(pts[:, 1].min(), 0.0)
-    return lo, hi
-
-
-def _yaw_matrix(yaw: float) -> np.ndarray:
-    """Rotation (3, 3) about the world's vertical (y) axis by ``yaw`` radians."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def fit_camera(joints: np.ndarray, camera: str = "front", width: int = 960, height: int = 540,
-               yaw: float = 0.0) -> Camera:
-    """The camera of preset ``camera`` that frames all of ``joints`` (..., 3) metres.
-
-    Fixed presets frame the joints' padded bounds over all frames. ``"orbit"`` frames
-    the vertical cylinder around them from the front view turned by ``yaw`` radians
-    about the group's vertical axis (counter-clockwise seen from above); ``yaw`` is
-    ignored by the fixed presets.
-    """
-    if camera not in CAMERA_NAMES:
-        raise TroupeError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERA_NAMES)}")
-    lo, hi = _bounds(joints)
-    if camera in CAMERAS:
-        forward, up = CAMERAS[camera]
-        rot = _look_rotation(np.array(forward), np.array(up))
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        return _frame_points(corners, (lo + hi) / 2, rot, width, height)
-    pts = np.asarray(joints, dtype=np.float64).reshape(-1, 3)
-    target = (lo + hi) / 2
-    radius = float(np.linalg.norm(pts[:, [0, 2]] - target[[0, 2]], axis=1).max()) + _BODY_PAD
-    angles = np.linspace(0, 2 * np.pi, _ORBIT_SIDES, endpoint=False)
-    ring = np.stack((radius * np.cos(angles), np.zeros_like(angles), radius * np.sin(angles)), -1)
-    cylinder = np.concatenate([ring + [target[0], y, target[2]] for y in (lo[1], hi[1])])
-    base = _frame_points(cylinder, target, _look_rotation(np.array(CAMERAS["front"][0]), np.array([0, 1.0, 0])),
-                         width, height)
-    turn = _yaw_matrix(yaw)
-    return Camera(base.rotation @ turn.T, target + turn @ (base.eye - target), base.focal, base.center, base.size)
-
-
-def camera_path(joints: np.ndarray, camera: str, width: int, height: int, fps: int) -> list[Camera]:
-    """One camera per frame of ``joints`` (N, T, 24, 3) metres (the same object for a fixed preset)."""
-    num_frames = joints.shape[1]
-    if camera != "orbit":
-        return [fit_camera(joints, camera, width, height)] * num_frames
-    duration = num_frames / fps
-    rate = min(2 * math.pi / duration, math.radians(ORBIT_MAX_DEG_PER_S))  # radians per second
-    base = fit_camera(joints, "orbit", width, height)
-    target = (np.add(*_bounds(joints))) / 2
-    out = []
-    for t in range(num_frames):
-        turn = _yaw_matrix(rate * t / fps)
-        out.append(Camera(base.rotation @ turn.T, target + turn @ (base.eye - target), base.focal, base.center,
-                          base.size))
-    return out
-
-
-def draw_order(frame: np.ndarray, camera: Camera) -> np.ndarray:
-    """Painter's order of the dancers in one frame (N, 24, 3) metres: (N,) dancer
-    indices, farthest pelvis first."""
-    depth = camera.to_camera(frame[:, JOINT_INDEX["pelvis"]])[:, 2]
-    return np.argsort(-depth, kind="stable")
-
-
 def _clip_segments(cam: np.ndarray) -> np.ndarray:
     """Clip segments (M, 2, 3) in camera coordinates to their parts in front of the
     near plane -> (M', 2, 3), M' <= M."""
-    cam = cam[(cam[:, :, 2] >= _NEAR).any(1)]
+    cam = cam[(cam[:, :, 2] >= NEAR).any(1)]
     a, b = cam[:, 0], cam[:, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        cut = a + (b - a) * ((_NEAR - a[:, 2]) / (b[:, 2] - a[:, 2]))[:, None]
-    a_out = np.where((a[:, 2] < _NEAR)[:, None], cut, a)
-    b_out = np.where((b[:, 2] < _NEAR)[:, None], cut, b)
+        cut = a + (b - a) * ((NEAR - a[:, 2]) / (b[:, 2] - a[:, 2]))[:, None]
+    a_out = np.where((a[:, 2] < NEAR)[:, None], cut, a)
+    b_out = np.where((b[:, 2] < NEAR)[:, None], cut, b)
     return np.stack((a_out, b_out), axis=1)
 
 
@@ -243,11 +86,11 @@ def _clip_near(cam: np.ndarray) -> np.ndarray:
     near plane (Sutherland-Hodgman) -> (K', 3), possibly empty."""
     out = []
     for a, b in zip(cam, np.roll(cam, -1, axis=0)):
-        a_in, b_in = a[2] >= _NEAR, b[2] >= _NEAR
+        a_in, b_in = a[2] >= NEAR, b[2] >= NEAR
         if a_in:
             out.append(a)
         if a_in != b_in:
-            out.append(a + (b - a) * (_NEAR - a[2]) / (b[2] - a[2]))
+            out.append(a + (b - a) * (NEAR - a[2]) / (b[2] - a[2]))
     return np.array(out).reshape(-1, 3)
 
 
@@ -334,7 +177,7 @@ class _Scene:
         self.sky_rgb = np.array(matplotlib.colors.to_rgb(_SKY))
         self.outline_rgb = np.array(matplotlib.colors.to_rgb(_OUTLINE))
         self.outline_px = max(1.0, 1.5 * height / 540)
-        lo, hi = _bounds(joints)
+        lo, hi = padded_bounds(joints)
         self.corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         self.fig = Figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI, facecolor=_SKY)
         self.canvas = FigureCanvasAgg(self.fig)
@@ -390,7 +233,7 @@ class _Scene:
         c_cam = cam.to_camera(centre)
         reach = cam.to_camera(np.stack((centre + ex * _SHADOW_RADII[-1], centre - ex * _SHADOW_RADII[-1],
                                         centre + ez * _SHADOW_RADII[-1], centre - ez * _SHADOW_RADII[-1]), 1))
-        visible = (reach[..., 2] > _NEAR).all(-1)  # (N,) the whole largest disc is in front of the camera
+        visible = (reach[..., 2] > NEAR).all(-1)  # (N,) the whole largest disc is in front of the camera
         c_cam, reach = c_cam[visible], reach[visible]
         uv = cam.to_pixels(reach)  # (n, 4, 2)
         a = (uv[:, 0] - uv[:, 1]) / (2 * _SHADOW_RADII[-1])  # (n, 2) pixels per metre along x
@@ -414,7 +257,7 @@ class _Scene:
         head_uv = cam.to_pixels(head_cam)  # (N, 2)
         head_seg = head_uv[:, None, :] + np.array([[-0.01, 0.0], [0.01, 0.0]])  # (N, 2, 2): a dot
         segs = np.concatenate((uv[:, _BONE_INDEX], head_seg[:, None]), axis=1)  # (N, I, 2, 2), I = B + 1
-        depth = np.maximum(np.concatenate((pts[:, _BONE_INDEX, 2].mean(-1), head_cam[:, 2:]), axis=1), _NEAR)
+        depth = np.maximum(np.concatenate((pts[:, _BONE_INDEX, 2].mean(-1), head_cam[:, 2:]), axis=1), NEAR)
         radii = np.append(BONE_RADII, HEAD_RADIUS)  # (I,)
         width = np.maximum(2 * radii * cam.focal / depth, _MIN_LIMB_PX)  # (N, I) pixels
 
@@ -425,7 +268,7 @@ class _Scene:
         fill = np.take_along_axis(self.fill_rgb, items[..., None], axis=1)[dancers]  # (N, I, 3)
 
         corner_depth = cam.to_camera(self.corners)[:, 2]
-        near, far = max(corner_depth.min(), _NEAR), corner_depth.max()
+        near, far = max(corner_depth.min(), NEAR), corner_depth.max()
         pelvis_depth = pts[dancers, JOINT_INDEX["pelvis"], 2]
         fog = _FOG * np.clip((pelvis_depth - near) / max(far - near, 1e-6), 0, 1)[:, None, None]  # (N, 1, 1)
         fill = fill + (self.sky_rgb - fill) * fog
