@@ -7,10 +7,12 @@ queries, keys, head size). Each recorded call is then timed on its own with fres
 of the same shapes and precision, and the whole batch is timed as generation runs it. So the JSON says:
 
 - the FLOPs and the GFLOP/s of the linear layers and of attention at the model's own shapes;
-- the rest (norms, activations, residual adds, casts, reshapes): the batch's time minus both;
+- inside the model (the shares of one profiled batch's operator time, scaled to the unprofiled
+  batch time): the linear layers, attention and the rest (norms, activations, residual adds,
+  casts, reshapes), with the GFLOP/s of the first two; and the same two kernels run alone;
 - the bound: the batch's time if every linear layer ran at the matmul peak measured in the same
-  process while attention and the rest kept their measured times, and what fraction of the peak
-  the model would reach then. It is the ceiling for this architecture with these kernels.
+  process while attention and the rest kept their in-model times, and what fraction of the peak
+  the model would reach then: the ceiling for this architecture with these kernels.
 
 Each quantity is measured ``--repeats`` times, interleaved with the peak (best single product and
 sustained over 2 s, ``troupe.bench``), because a shared host's speed drifts by up to 2x within minutes.
@@ -85,7 +87,7 @@ def linear_flops(calls) -> float:
 
 def attention_flops(calls) -> float:
     """QK^T and PV of each call: 4 x (query rows over all batch dims) x keys x head size."""
-    return sum(4.0 * np.prod(q[:-1]) * k[-2] * q[-1] for q, k in calls)
+    return float(sum(4.0 * np.prod(q[:-1]) * k[-2] * q[-1] for q, k in calls))
 
 
 def time_linear(calls, dtype: torch.dtype) -> float:
@@ -114,13 +116,36 @@ def _counts(calls) -> dict:
     return out
 
 
+#: aten ops whose time counts as matrix products and as attention in :func:`in_model_shares`
+LINEAR_OPS = ("aten::addmm", "aten::mm", "aten::bmm", "aten::matmul", "aten::linear")
+ATTENTION_PREFIX = "aten::_scaled_dot_product"
+
+
+def in_model_shares(run) -> dict[str, float]:
+    """Shares of one profiled ``run()``'s operator self time: {"linear", "attention", "rest"}."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        run()
+    total = lin = att = 0.0
+    for ev in prof.key_averages():
+        if not ev.key.startswith("aten::"):
+            continue
+        total += ev.self_cpu_time_total
+        if ev.key in LINEAR_OPS:
+            lin += ev.self_cpu_time_total
+        elif ev.key.startswith(ATTENTION_PREFIX):
+            att += ev.self_cpu_time_total
+    return {"linear": lin / total, "attention": att / total, "rest": 1.0 - (lin + att) / total}
+
+
 def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
     """A closure running one decoder batch as ``troupe generate`` does: decoder, then global motion."""
     cfg = model.cfg
     w = cfg.window
     g = torch.Generator().manual_seed(0)
     music = torch.randn(1, w, cfg.music_dim, generator=g)
-    prior, kv = model.prior_for(music)
+    prior, kv, emb = model.music_context(music)
     z = prior.per_dancer(dancers).sample(g)
     nb = torch.randn(1, dancers, cfg.neighbours, w, 2, generator=g)
     ok = torch.ones(1, dancers, cfg.neighbours, dtype=torch.bool)
@@ -132,7 +157,7 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
         with precision(bf16):
             local = model.decoder(model.curve(z, w), kv).float()
         with precision(bf16):
-            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok)
+            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok, emb)
         return v.float(), h.float()
 
     return run
@@ -161,22 +186,28 @@ def main() -> None:
         peak = bench.matmul_peak_gflops(dtype=dtype)
         sustained = bench.matmul_sustained_gflops(dtype=dtype)
         batch_s = _best_time(run, reps=3)
+        share = in_model_shares(run)
+        lin_in, att_in, rest_in = (share[k] * batch_s for k in ("linear", "attention", "rest"))
         lin_s, att_s = time_linear(rec.linear, dtype), time_attention(rec.attention, dtype)
-        rest_s = max(0.0, batch_s - lin_s - att_s)
-        bound_s = lin_f / (peak * 1e9) + att_s + rest_s
+        bound_s = lin_f / (peak * 1e9) + att_in + rest_in
+        gf = lambda flops, sec: round(flops / sec / 1e9, 1)  # noqa: E731
         row = {"repeat": i, "matmul_peak_gflops": round(peak, 1), "matmul_sustained_gflops": round(sustained, 1),
-               "batch_s": round(batch_s, 4), "model_gflops": round((lin_f + att_f) / batch_s / 1e9, 1),
+               "batch_s": round(batch_s, 4), "model_gflops": gf(lin_f + att_f, batch_s),
                "fraction_of_peak": round((lin_f + att_f) / batch_s / 1e9 / peak, 3),
-               "linear_s": round(lin_s, 4), "linear_gflops": round(lin_f / lin_s / 1e9, 1),
-               "attention_s": round(att_s, 4), "attention_gflops": round(att_f / att_s / 1e9, 1),
-               "rest_s": round(rest_s, 4),
+               "in_model": {"linear_s": round(lin_in, 4), "linear_gflops": gf(lin_f, lin_in),
+                            "attention_s": round(att_in, 4), "attention_gflops": gf(att_f, att_in),
+                            "rest_s": round(rest_in, 4)},
+               "alone": {"linear_s": round(lin_s, 4), "linear_gflops": gf(lin_f, lin_s),
+                         "attention_s": round(att_s, 4), "attention_gflops": gf(att_f, att_s)},
                "bound_s": round(bound_s, 4),
                "bound_fraction_of_peak": round((lin_f + att_f) / bound_s / 1e9 / peak, 3)}
         rows.append(row)
-        print({k: row[k] for k in ("matmul_peak_gflops", "model_gflops", "fraction_of_peak", "linear_gflops",
-                                   "attention_gflops", "rest_s", "bound_fraction_of_peak")}, flush=True)
-    summary = {k: statistics.median(r[k] for r in rows)
-               for k in ("fraction_of_peak", "bound_fraction_of_peak", "linear_gflops", "attention_gflops")}
+        print({"peak": row["matmul_peak_gflops"], "model": row["model_gflops"], "fraction": row["fraction_of_peak"],
+               "in_model": row["in_model"], "alone": row["alone"], "bound": row["bound_fraction_of_peak"]}, flush=True)
+    summary = {k: statistics.median(r[k] for r in rows) for k in ("fraction_of_peak", "bound_fraction_of_peak")}
+    for where in ("in_model", "alone"):
+        for k in ("linear_gflops", "attention_gflops"):
+            summary[f"{where}_{k}"] = statistics.median(r[where][k] for r in rows)
     bench.write_json(args.out, {
         "benchmark": "kernels", "troupe_version": __version__, "machine": bench.machine_info(),
         "preset": args.preset, "precision": args.precision, "dancers": args.dancers, "window": model.cfg.window,

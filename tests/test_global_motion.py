@@ -43,3 +43,53 @@ def test_predictor_shapes():
     nb = torch.randn(2, 3, cfg.neighbours, cfg.window, 2)
     vel, height = gmp(local, phase, nb, torch.ones(2, 3, cfg.neighbours, dtype=torch.bool))
     assert vel.shape == (2, 3, cfg.window, 2) and height.shape == (2, 3, cfg.window)
+
+
+def test_global_music_starts_as_a_no_op_and_learns():
+    import dataclasses
+
+    import pytest
+
+    cfg = dataclasses.replace(preset("tiny").model, window=16, width=32, ff=64, phase_channels=8, neighbour_hidden=16,
+                              neighbour_dim=16)
+    torch.manual_seed(0)
+    plain = GlobalMotionPredictor(cfg).eval()
+    musical = GlobalMotionPredictor(dataclasses.replace(cfg, global_music=True)).eval()
+    missing = musical.load_state_dict(plain.state_dict(), strict=False).missing_keys
+    assert sorted(missing) == ["music_in.bias", "music_in.weight"]  # an older model loads into it
+    b, n, t = 2, 3, cfg.window
+    local = torch.randn(b, n, t, cfg.motion_dim)
+    phase = torch.randn(b, n, t, cfg.phase_channels, 2)
+    nb, ok = torch.randn(b, n, cfg.neighbours, t, 2), torch.ones(b, n, cfg.neighbours, dtype=torch.bool)
+    music = torch.randn(b, t, cfg.width)
+    v0, h0 = plain(local, phase, nb, ok)
+    v1, h1 = musical(local, phase, nb, ok, music)
+    torch.testing.assert_close(v1, v0)  # zero-initialised: the same predictions until trained
+    torch.testing.assert_close(h1, h0)
+    (v1.square().sum() + h1.square().sum()).backward()
+    assert musical.music_in.weight.grad.abs().sum() > 0  # and the music does reach the loss
+    with pytest.raises(ValueError, match="pass music"):
+        musical(local, phase, nb, ok)
+
+
+def test_generation_with_global_music(tiny_checkpoint):
+    import dataclasses
+
+    import numpy as np
+
+    from troupe.generate import DanceGenerator
+    from troupe.model.pdvae import PDVAE
+    from troupe.train import load_checkpoint
+
+    base, _, info = load_checkpoint(tiny_checkpoint)
+    model = PDVAE(dataclasses.replace(base.cfg, global_music=True))
+    model.load_state_dict(base.state_dict(), strict=False)
+    model.eval()
+    t = 3 * model.cfg.window
+    from troupe.audio import MusicFeatures
+
+    feats = MusicFeatures(np.random.default_rng(0).standard_normal((t, model.cfg.music_dim)).astype(np.float32),
+                          np.arange(0, t, 15), model.cfg.fps, 120.0, t / model.cfg.fps)
+    a = DanceGenerator(model, info).generate(feats, dancers=3, seed=1)
+    b = DanceGenerator(base.eval(), info).generate(feats, dancers=3, seed=1)
+    np.testing.assert_allclose(a.root_trans, b.root_trans, atol=1e-5)  # the untrained projection changes nothing

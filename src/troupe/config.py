@@ -26,8 +26,9 @@ class ModelConfig:
     the model encodes and decodes windows of exactly this length (longer music is
     generated as overlapping windows).
 
-    Two additions to the paper's architecture, off by default so that older checkpoints load
-    as they were trained; both presets turn them on:
+    Additions to the paper's architecture, off by default so that older checkpoints load as
+    they were trained and the ``paper`` preset stays the paper's; the ``tiny`` preset turns on
+    the first two:
 
     * ``quadrature``: the decoder reads each phase channel's curve ``A sin(2 pi (F t - S)) + B``
       together with its quadrature ``A cos(2 pi (F t - S))``, the 2D phase manifold the paper
@@ -37,6 +38,13 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
+    * ``global_music``: the global motion predictor also reads the music embedding, frame by
+      frame (added to its queries through a zero-initialised projection, so a model trained
+      without it continues unchanged). Without it, only the local motion and the neighbours'
+      paths say when a dancer travels; in data where formations change with the music's
+      sections while the legs keep dancing, that leaves the travel unpredictable. Measured on the
+      synthetic data (README, Training): validation velocity error 0.221 -> 0.180 m/s, generated
+      root speeds unchanged.
     """
 
     width: int = 512
@@ -58,6 +66,7 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
+    global_music: bool = False
 
 
 @dataclass(frozen=True)

@@ -291,7 +291,7 @@ class DanceGenerator:
             # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
             # drift the periodic curve by a large fraction of a cycle over a window
             tick = time.perf_counter()
-            prior, kv = model.prior_for(music[None, s:s + w])
+            prior, kv, emb = model.music_context(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
             z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
@@ -313,7 +313,7 @@ class DanceGenerator:
                         local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     with self._precision(bf16):
-                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
+                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None], emb)
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]

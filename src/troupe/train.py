@@ -157,6 +157,29 @@ def fit_normalizers(model: PDVAE, dataset: GroupWindowDataset, max_windows: int 
     model.music_norm.fit(items["music"])
 
 
+def init_from(model: PDVAE, path: str | Path) -> dict[str, list[str]]:
+    """Copy a checkpoint's weights and normalisers into ``model`` (in place).
+
+    Every tensor of the checkpoint must exist in ``model`` with the same shape; tensors of
+    ``model`` that the checkpoint lacks (parts a newer preset adds, such as the zero-initialised
+    music projection of ``ModelConfig.global_music``) keep their initialisation. Returns
+    {"loaded": names, "new": names}. Raises TroupeError when the architectures do not fit.
+    """
+    source, _, _ = load_checkpoint(path)
+    theirs, ours = source.state_dict(), model.state_dict()
+    extra = sorted(set(theirs) - set(ours))
+    if extra:
+        raise TroupeError(f"--init {path}: its model has parts this preset lacks ({extra[0]}"
+                          f"{f' and {len(extra) - 1} more' if len(extra) > 1 else ''}); use the preset it was trained with")
+    wrong = [k for k, v in theirs.items() if v.shape != ours[k].shape]
+    if wrong:
+        k = wrong[0]
+        raise TroupeError(f"--init {path}: {k} is {tuple(theirs[k].shape)} there but {tuple(ours[k].shape)} in this "
+                          "preset; use the preset it was trained with")
+    model.load_state_dict(theirs, strict=False)
+    return {"loaded": sorted(theirs), "new": sorted(set(ours) - set(theirs))}
+
+
 def _check_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
     """Validate the run folder; return the checkpoint to resume from, if any."""
     last = out / "checkpoints" / "last.ckpt"
@@ -178,11 +201,18 @@ class TrainResult:
 
 
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool = False, overwrite: bool = False,
-          devices: str | int = "auto", num_nodes: int = 1, strategy: str = "auto", accelerator: str = "auto",
-          precision: str = "32-true", progress: bool = True) -> TrainResult:
-    """Train (or resume) a PDVAE run in folder ``out`` on the dataset at ``data``."""
+          init: str | Path | None = None, devices: str | int = "auto", num_nodes: int = 1, strategy: str = "auto",
+          accelerator: str = "auto", precision: str = "32-true", progress: bool = True) -> TrainResult:
+    """Train (or resume) a PDVAE run in folder ``out`` on the dataset at ``data``.
+
+    ``init``: a troupe checkpoint whose weights and normalisers start a new run (fine-tuning,
+    or continuing a model under a preset that adds parts: see :func:`init_from`); the optimizer
+    and the step count start afresh.
+    """
     out = Path(out)
     lr_factor(0, cfg.optim.schedule, cfg.optim.warmup_steps, cfg.optim.max_steps, cfg.optim.min_lr_fraction)
+    if init is not None and resume:
+        raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
     ckpt_path = _check_run_dir(out, resume, overwrite)
     if resume:
         saved = json.loads((out / "config.json").read_text())
@@ -195,9 +225,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         raise TroupeError(f"no training windows of {cfg.model.window} frames in {data}")
     module = PDVAEModule(cfg.to_dict())
     module.start_mixture = start_mixture_of(dm.train_set.sequences, cfg.seed)
-    if ckpt_path is None:
+    report = init_from(module.model, init) if init is not None else None
+    if report is None and ckpt_path is None:
         fit_normalizers(module.model, dm.train_set, seed=cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
+    if report is not None:  # where the run's weights came from, for its model card
+        with atomic_path(out / "init.json") as tmp:
+            tmp.write_text(json.dumps({"init": str(init), "new_tensors": report["new"]}, indent=2) + "\n")
     with atomic_path(out / "config.json") as tmp:
         tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     o = cfg.optim

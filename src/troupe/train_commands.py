@@ -22,7 +22,8 @@ def cmd_train(args: argparse.Namespace) -> None:
                                 ("grad_clip", args.grad_clip), ("max_nonfinite_steps", args.max_bad_steps))
              if v is not None}
     cfg = cfg.replace(optim=dataclasses.replace(cfg.optim, **optim), seed=args.seed)
-    result = train(args.data, args.out, cfg, resume=args.resume, overwrite=args.overwrite, devices=args.devices,
+    result = train(args.data, args.out, cfg, resume=args.resume, overwrite=args.overwrite, init=args.init,
+                   devices=args.devices,
                    num_nodes=args.num_nodes, strategy=args.strategy, accelerator=args.accelerator,
                    precision=args.precision, progress=not args.quiet)
     s = result.summary
@@ -52,6 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--overwrite", action="store_true", help="start over in a run folder that holds a run")
+    p.add_argument("--init", metavar="CKPT",
+                   help="start from this checkpoint's weights and normalisers (fine-tuning; parts the preset adds "
+                        "keep their initialisation); the optimizer and step count start afresh")
     p.add_argument("--precision", default="32-true",
                    help="Lightning precision: 32-true (default), bf16-mixed, 16-mixed")
     p.add_argument("--accelerator", default="auto", help="Lightning accelerator: auto, cpu, gpu (default auto)")

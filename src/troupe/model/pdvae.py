@@ -104,7 +104,7 @@ class PDVAE(nn.Module):
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
         phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
-        velocity, height = self.global_motion(target, phase, nb, nb_ok)
+        velocity, height = self.global_motion(target, phase, nb, nb_ok, emb)
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
@@ -112,8 +112,15 @@ class PDVAE(nn.Module):
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
         """The per-track work: p(z | music) (b, d) and the decoder's music keys/values. Raw music (b, t, f)."""
+        prior, kv, _ = self.music_context(music)
+        return prior, kv
+
+    @torch.no_grad()
+    def music_context(self, music: torch.Tensor) -> tuple[PhaseParams, list, torch.Tensor]:
+        """:meth:`prior_for` and the music embedding (b, t, c) the global motion predictor reads
+        with ``global_music``. Raw music (b, t, f)."""
         emb = self.embed_music(music)
-        return self.prior(emb), self.decoder.music_kv(emb)
+        return self.prior(emb), self.decoder.music_kv(emb), emb
 
     @torch.no_grad()
     def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
