@@ -12,7 +12,9 @@ of the same shapes and precision, and the whole batch is timed as generation run
   casts, reshapes), with the GFLOP/s of the first two; and the same two kernels run alone;
 - the bound: the batch's time if every linear layer ran at the matmul peak measured in the same
   process while attention and the rest kept their in-model times, and what fraction of the peak
-  the model would reach then: the ceiling for this architecture with these kernels.
+  the model would reach then: the ceiling for this architecture with these kernels; and the same
+  with the rest taken as free (every norm, activation and cast fused away): what attention
+  alone leaves.
 
 Each quantity is measured ``--repeats`` times, interleaved with the peak (best single product and
 sustained over 2 s, ``troupe.bench``), because a shared host's speed drifts by up to 2x within minutes.
@@ -200,11 +202,14 @@ def main() -> None:
                "alone": {"linear_s": round(lin_s, 4), "linear_gflops": gf(lin_f, lin_s),
                          "attention_s": round(att_s, 4), "attention_gflops": gf(att_f, att_s)},
                "bound_s": round(bound_s, 4),
-               "bound_fraction_of_peak": round((lin_f + att_f) / bound_s / 1e9 / peak, 3)}
+               "bound_fraction_of_peak": round((lin_f + att_f) / bound_s / 1e9 / peak, 3),
+               "bound_without_rest_fraction_of_peak": round((lin_f + att_f) / (bound_s - rest_in) / 1e9 / peak, 3)}
         rows.append(row)
         print({"peak": row["matmul_peak_gflops"], "model": row["model_gflops"], "fraction": row["fraction_of_peak"],
-               "in_model": row["in_model"], "alone": row["alone"], "bound": row["bound_fraction_of_peak"]}, flush=True)
-    summary = {k: statistics.median(r[k] for r in rows) for k in ("fraction_of_peak", "bound_fraction_of_peak")}
+               "in_model": row["in_model"], "alone": row["alone"], "bound": row["bound_fraction_of_peak"],
+               "bound_without_rest": row["bound_without_rest_fraction_of_peak"]}, flush=True)
+    summary = {k: statistics.median(r[k] for r in rows)
+               for k in ("fraction_of_peak", "bound_fraction_of_peak", "bound_without_rest_fraction_of_peak")}
     for where in ("in_model", "alone"):
         for k in ("linear_gflops", "attention_gflops"):
             summary[f"{where}_{k}"] = statistics.median(r[where][k] for r in rows)
