@@ -168,3 +168,35 @@ def test_init_starts_a_new_run_from_a_checkpoint(run, small_dataset, tmp_path, c
     code = main(["train", "--data", str(small_dataset), "--out", str(run.run_dir), "--resume", "--init",
                  str(run.last_checkpoint), "--quiet"])
     assert code == 2 and "pick one" in capsys.readouterr().err
+
+
+def test_ddp_on_two_cpu_processes(small_dataset, tmp_path):
+    """`--devices 2 --strategy ddp`: Lightning re-runs the command in a second process, which must
+    not take the run folder the first one made for someone else's run."""
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "troupe", "train", "--data", str(small_dataset), "--out", str(out), "--preset", "tiny",
+           "--max-steps", "2", "--val-every", "2", "--batch-size", "4", "--accelerator", "cpu", "--devices", "2",
+           "--strategy", "ddp", "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.count("trained 2 steps") == 1  # one report, from the primary process
+    for name in ("config.json", "metrics.csv", "summary.json", "checkpoints/last.ckpt", "checkpoints/best.ckpt"):
+        assert (out / name).is_file(), name
+    model, cfg, ckpt = load_checkpoint(out / "checkpoints" / "last.ckpt")
+    assert ckpt["global_step"] == 2 and cfg.optim.batch_size == 4
+
+
+def test_primary_process_from_launcher_variables(monkeypatch):
+    from troupe.train import RANK_VARIABLES, is_primary_process
+
+    for v in RANK_VARIABLES:
+        monkeypatch.delenv(v, raising=False)
+    assert is_primary_process()
+    monkeypatch.setenv("LOCAL_RANK", "0")
+    monkeypatch.setenv("NODE_RANK", "0")
+    assert is_primary_process()
+    for v in RANK_VARIABLES:
+        monkeypatch.setenv(v, "1")
+        assert not is_primary_process(), v
+        monkeypatch.setenv(v, "0")

@@ -91,11 +91,13 @@ class PDVAEModule(L.LightningModule):
         out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
         res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
         bs = batch["motion"].shape[0]
-        self.log("val/global_trans", res.terms["global_trans"], batch_size=bs)
-        self.log("val/loss", res.total, prog_bar=True, batch_size=bs)
-        self.log("val/rec", res.terms["rec"], batch_size=bs)
-        self.log("val/kl", res.terms["kl"], batch_size=bs)
-        self.log("val/joint_error_m", joint_error_m(self.model, out, batch["mask"]), batch_size=bs)
+        # averaged over devices under DDP, so every process picks the same best.ckpt (a no-op on one device)
+        log = functools.partial(self.log, batch_size=bs, sync_dist=True)
+        log("val/global_trans", res.terms["global_trans"])
+        log("val/loss", res.total, prog_bar=True)
+        log("val/rec", res.terms["rec"])
+        log("val/kl", res.terms["kl"])
+        log("val/joint_error_m", joint_error_m(self.model, out, batch["mask"]))
 
     def configure_optimizers(self):
         o = self.cfg.optim
@@ -180,6 +182,21 @@ def init_from(model: PDVAE, path: str | Path) -> dict[str, list[str]]:
     return {"loaded": sorted(theirs), "new": sorted(set(ours) - set(theirs))}
 
 
+#: Environment variables that launchers set to a process's rank (Lightning's DDP launcher, torchrun, SLURM).
+RANK_VARIABLES = ("LOCAL_RANK", "NODE_RANK", "RANK", "SLURM_PROCID")
+
+
+def is_primary_process() -> bool:
+    """True unless a distributed launcher marked this process as anything but global rank 0."""
+    return all(os.environ.get(v, "0") in ("", "0") for v in RANK_VARIABLES)
+
+
+def _resume_checkpoint(out: Path, resume: bool) -> Path | None:
+    """The checkpoint a secondary DDP process resumes from (the primary has checked the folder)."""
+    last = out / "checkpoints" / "last.ckpt"
+    return last if resume and last.is_file() else None
+
+
 def _check_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
     """Validate the run folder; return the checkpoint to resume from, if any."""
     last = out / "checkpoints" / "last.ckpt"
@@ -213,7 +230,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     lr_factor(0, cfg.optim.schedule, cfg.optim.warmup_steps, cfg.optim.max_steps, cfg.optim.min_lr_fraction)
     if init is not None and resume:
         raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
-    ckpt_path = _check_run_dir(out, resume, overwrite)
+    primary = is_primary_process()
+    # only the launching process checks and writes the run folder: DDP re-runs this command in one
+    # process per extra device (and on every node), and those find the folder already made
+    ckpt_path = _check_run_dir(out, resume, overwrite) if primary else _resume_checkpoint(out, resume)
     if resume:
         saved = json.loads((out / "config.json").read_text())
         cfg = TrainConfig.from_dict(saved).replace(optim=cfg.optim)  # the architecture is the run's own
@@ -229,11 +249,12 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     if report is None and ckpt_path is None:
         fit_normalizers(module.model, dm.train_set, seed=cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
-    if report is not None:  # where the run's weights came from, for its model card
+    if report is not None and primary:  # where the run's weights came from, for its model card
         with atomic_path(out / "init.json") as tmp:
             tmp.write_text(json.dumps({"init": str(init), "new_tensors": report["new"]}, indent=2) + "\n")
-    with atomic_path(out / "config.json") as tmp:
-        tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    if primary:
+        with atomic_path(out / "config.json") as tmp:
+            tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     o = cfg.optim
     ckpt_dir = out / "checkpoints"
     callbacks = [
@@ -263,8 +284,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     last = ckpt_dir / "last.ckpt"
     trainer.save_checkpoint(last, weights_only=False)
     summary = _summarise(module, dm, trainer)
-    with atomic_path(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    if primary:
+        with atomic_path(out / "summary.json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=2) + "\n")
     best = ckpt_dir / "best.ckpt"
     return TrainResult(out, best if best.is_file() else None, last, summary)
 

@@ -14,7 +14,7 @@ def _devices(text: str) -> str | int:
 
 def cmd_train(args: argparse.Namespace) -> None:
     from troupe.config import preset
-    from troupe.train import train
+    from troupe.train import is_primary_process, train
 
     cfg = preset(args.preset)
     optim = {k: v for k, v in (("max_steps", args.max_steps), ("batch_size", args.batch_size), ("lr", args.lr),
@@ -26,6 +26,8 @@ def cmd_train(args: argparse.Namespace) -> None:
                    devices=args.devices,
                    num_nodes=args.num_nodes, strategy=args.strategy, accelerator=args.accelerator,
                    precision=args.precision, progress=not args.quiet)
+    if not is_primary_process():  # DDP's extra processes finish the same run: one report is enough
+        return
     s = result.summary
     print(f"trained {s['steps']} steps: val reconstruction {s['val_rec']:.4f}, joint error "
           f"{100 * s['val_joint_error_m']:.1f} cm, {s['active_channels']}/{s['phase_channels']} active phase channels")
