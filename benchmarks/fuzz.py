@@ -31,6 +31,7 @@ from troupe import audio, skeleton
 from troupe.bench import machine_info, write_json
 from troupe.choreography import Choreography
 from troupe.data import bvh as bvh_reader
+from troupe.data import retargeting
 from troupe.data import gdance
 from troupe.data.aistpp import read_aist_motion
 from troupe.errors import TroupeError
@@ -120,7 +121,7 @@ def targets(valid: dict[str, bytes]):
 
     def bvh_read(p):
         parsed = bvh_reader.read_bvh(p)
-        return bvh_reader.retarget(parsed)
+        return retargeting.retarget(parsed)
 
     def pick(rng, kinds):
         return valid[kinds[int(rng.integers(len(kinds)))]]

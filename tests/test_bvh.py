@@ -12,11 +12,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from troupe import skeleton
-from troupe.data import bvh
+from troupe.data import bvh, retargeting
 from troupe.errors import TroupeError
 
 CHILDREN = [[c for c, p in enumerate(skeleton.PARENTS) if p == j] for j in range(skeleton.NUM_JOINTS)]
-Y_UP_TO_Z_UP = bvh.Z_UP_TO_Y_UP.T
+Y_UP_TO_Z_UP = retargeting.Z_UP_TO_Y_UP.T
 
 
 def _depth_first(j: int = 0) -> list[int]:
@@ -66,7 +66,7 @@ def random_motion(frames: int, seed: int = 0, spread: float = 0.6) -> tuple[np.n
     return poses.astype(np.float32), trans.astype(np.float32)
 
 
-def joints_of(motion: bvh.RetargetedMotion) -> np.ndarray:
+def joints_of(motion: retargeting.RetargetedMotion) -> np.ndarray:
     return skeleton.smpl_to_joints(motion.smpl_poses, motion.root_trans)
 
 
@@ -157,7 +157,7 @@ def test_smpl_skeleton_round_trip_within_a_millimetre_and_resampled(tmp_path):
     poses, trans = random_motion(61, seed=1)
     path = tmp_path / "smpl.bvh"
     path.write_text(smpl_bvh_text(poses, trans, fps=60, order="YXZ", unit=100.0))
-    motion = bvh.import_bvh(path, fps=30)
+    motion = retargeting.import_bvh(path, fps=30)
     assert (motion.rig, motion.up, motion.units, motion.fps) == ("smpl", "y", "cm", 30.0)
     assert motion.smpl_poses.shape == (31, 72) and motion.root_trans.shape == (31, 3)
     expected = skeleton.smpl_to_joints(poses[::2], trans[::2])
@@ -171,12 +171,12 @@ def test_smpl_skeleton_round_trip_within_a_millimetre_and_resampled(tmp_path):
 def test_z_up_source_is_turned_y_up():
     poses, trans = random_motion(20, seed=2)
     doc = bvh.parse_bvh(smpl_bvh_text(poses, trans, unit=1.0, z_up=True))
-    motion = bvh.retarget(doc)
+    motion = retargeting.retarget(doc)
     assert motion.up == "z"
     assert np.abs(joints_of(motion) - skeleton.smpl_to_joints(poses, trans)).max() < 1e-3
-    assert bvh.retarget(doc, up="y").up == "y"  # the flag overrides detection
+    assert retargeting.retarget(doc, up="y").up == "y"  # the flag overrides detection
     with pytest.raises(TroupeError, match="up axis"):
-        bvh.retarget(doc, up="x")
+        retargeting.retarget(doc, up="x")
 
 
 def test_a_map_that_contradicts_the_tree_is_refused(tmp_path):
@@ -186,21 +186,21 @@ def test_a_map_that_contradicts_the_tree_is_refused(tmp_path):
     path = tmp_path / "swapped.json"
     path.write_text(json.dumps({"joints": swapped}))
     with pytest.raises(TroupeError, match="l_knee on r_knee, which is not below l_hip"):
-        bvh.retarget(doc, rig=path)
+        retargeting.retarget(doc, rig=path)
 
 
 def test_mixamo_generic_and_user_maps():
     poses, trans = random_motion(12, seed=3)
     expected = skeleton.smpl_to_joints(poses, trans)
-    mixamo = bvh.load_rig_map("mixamo")
+    mixamo = retargeting.load_rig_map("mixamo")
     names = [mixamo.joints[n][0] for n in skeleton.JOINT_NAMES]
-    motion = bvh.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=names)))
+    motion = retargeting.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=names)))
     assert motion.rig == "mixamo" and np.abs(joints_of(motion) - expected).max() < 1e-3
     # another namespace prefix still finds the Mixamo names
     other = [n.replace("mixamorig:", "mixamorig7:") for n in names]
-    assert bvh.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=other))).rig in ("mixamo", "generic")
+    assert retargeting.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=other))).rig in ("mixamo", "generic")
     bare = [n.split(":")[1] for n in names]
-    assert bvh.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=bare))).rig == "generic"
+    assert retargeting.retarget(bvh.parse_bvh(smpl_bvh_text(poses, trans, names=bare))).rig == "generic"
 
 
 def test_user_json_map(tmp_path):
@@ -208,23 +208,23 @@ def test_user_json_map(tmp_path):
     names = [f"J{j:02d}" for j in range(24)]
     doc = bvh.parse_bvh(smpl_bvh_text(poses, trans, names=names))
     with pytest.raises(TroupeError, match="no shipped rig map"):
-        bvh.retarget(doc)
+        retargeting.retarget(doc)
     good = tmp_path / "mine.json"
     joints = {n: f"J{j:02d}" for j, n in enumerate(skeleton.JOINT_NAMES)}
     good.write_text(json.dumps({"name": "mine", "joints": joints}))
-    motion = bvh.retarget(doc, rig=good)
+    motion = retargeting.retarget(doc, rig=good)
     assert motion.rig == "mine"
     assert np.abs(joints_of(motion) - skeleton.smpl_to_joints(poses, trans)).max() < 1e-3
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"joints": {"pelvis": "J00", "left_knee": "J04"}}))
     with pytest.raises(TroupeError, match="left_knee"):
-        bvh.retarget(doc, rig=bad)
+        retargeting.retarget(doc, rig=bad)
     partial = tmp_path / "partial.json"
     partial.write_text(json.dumps({"joints": {"pelvis": "J00", "l_hip": "J01"}}))
     with pytest.raises(TroupeError, match="finds no joint for r_hip"):
-        bvh.retarget(doc, rig=partial)
+        retargeting.retarget(doc, rig=partial)
     with pytest.raises(TroupeError, match="neither a JSON file"):
-        bvh.retarget(doc, rig="daz")
+        retargeting.retarget(doc, rig="daz")
 
 
 # A CMU-style rig (names as in the CMU BVH conversions) with its own proportions, an A-pose
@@ -297,16 +297,16 @@ def test_cmu_rig_in_a_pose_matches_bone_directions():
     root = np.stack([rng.normal(0, 30, frames), 100 + rng.normal(0, 3, frames), rng.normal(0, 30, frames)], 1)
     doc = bvh.parse_bvh(cmu_bvh_text(angles, root))
     assert doc.fps == 120.0 and bvh.detect_units(doc) == "cm"
-    rig, mapping = bvh.choose_rig(doc)
+    rig, mapping = retargeting.choose_rig(doc)
     assert rig.name == "cmu"
     dropped = {skeleton.JOINT_NAMES[j] for j in range(24)} - {skeleton.JOINT_NAMES[j] for j in mapping}
     assert dropped == {"spine1", "l_collar", "r_collar"}  # LowerBack and the shoulders sit on their parents
 
-    motion = bvh.retarget(doc)
+    motion = retargeting.retarget(doc)
     src, _ = doc.forward_kinematics()
     got = joints_of(motion)
     for child, parent in enumerate(skeleton.PARENTS):
-        anc = bvh._mapped_ancestor(child, mapping) if child in mapping else None
+        anc = retargeting._mapped_ancestor(child, mapping) if child in mapping else None
         if anc is None:
             continue
         a = src[:, mapping[child]] - src[:, mapping[anc]]
@@ -314,14 +314,14 @@ def test_cmu_rig_in_a_pose_matches_bone_directions():
         cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
         # one child bone: exact; several (pelvis, spine3): the best fit of bones whose angles
         # differ between the rigs (this rig's shoulders sit 20 degrees lower than SMPL's)
-        single = len(bvh._targets(anc, mapping)) == 1
+        single = len(retargeting._targets(anc, mapping)) == 1
         assert cos.min() > (0.99999 if single else 0.9), (skeleton.JOINT_NAMES[anc], skeleton.JOINT_NAMES[child])
     # the A-pose arm is kept: 40 degrees below the horizontal
     arm = got[0, skeleton.JOINT_INDEX["l_elbow"]] - got[0, skeleton.JOINT_INDEX["l_shoulder"]]
     assert np.degrees(np.arcsin(-arm[1] / np.linalg.norm(arm))) == pytest.approx(40.0, abs=0.01)
     # root translation in SMPL leg lengths
     leg = 46.0 + np.hypot(45.0, 2.0)
-    smpl_leg = bvh._leg_length(skeleton.rest_joints().astype(np.float64))
+    smpl_leg = retargeting._leg_length(skeleton.rest_joints().astype(np.float64))
     assert motion.scale == pytest.approx(smpl_leg / leg, rel=1e-6)
     np.testing.assert_allclose(motion.root_trans, root * motion.scale, rtol=1e-5, atol=1e-6)
 
@@ -338,13 +338,13 @@ def test_round_trip_through_troupe_export(tmp_path):
     trans = (rng.normal(0, 2.0, (2, 15, 3)) + [0, 1, 0]).astype(np.float32)
     chor = Choreography.from_smpl(poses, trans, 30)
     for i, path in enumerate(export.export(chor, "bvh", tmp_path / "each.bvh")):
-        motion = bvh.import_bvh(path)
+        motion = retargeting.import_bvh(path)
         assert motion.rig == "smpl" and motion.units == "cm"
         assert np.abs(joints_of(motion) - chor.joints[i]).max() < 1e-3
     (group,) = export.export(chor, "bvh", tmp_path / "group.bvh", one_file=True, units="m")
-    motions = bvh.import_bvh_all(group)
+    motions = retargeting.import_bvh_all(group)
     assert len(motions) == 2 and motions[1].units == "m"
     for i, motion in enumerate(motions):
         assert np.abs(joints_of(motion) - chor.joints[i]).max() < 1e-3
     with pytest.raises(TroupeError, match="2 skeletons"):
-        bvh.import_bvh(group)
+        retargeting.import_bvh(group)

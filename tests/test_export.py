@@ -146,7 +146,7 @@ def test_bvh_one_file_in_metres_matches_troupe_fk(tmp_path):
 
 
 def test_bvh_reads_back_through_troupes_own_importer(tmp_path, small_dataset):
-    from troupe.data.bvh import import_bvh_all
+    from troupe.data.retargeting import import_bvh_all
 
     chor = dataset_dance(small_dataset)
     for one_file, out in ((False, tmp_path / "each"), (True, tmp_path / "group.bvh")):

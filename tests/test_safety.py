@@ -26,6 +26,7 @@ from cli_helpers import assert_one_line_error, run_cli
 from troupe import audio, skeleton
 from troupe.choreography import Choreography
 from troupe.data import bvh as bvh_reader
+from troupe.data import retargeting
 from troupe.data import gdance
 from troupe.data.aistpp import read_aist_motion
 from troupe.errors import TroupeError
@@ -259,7 +260,7 @@ def check_bvh(text):
     parsed = expect_clean(lambda: bvh_reader.parse_bvh(text, "x.bvh"))
     if parsed is not None:
         assert parsed.num_frames >= 1
-        moved = expect_clean(lambda: bvh_reader.retarget(parsed))
+        moved = expect_clean(lambda: retargeting.retarget(parsed))
         if moved is not None:
             assert np.isfinite(moved.smpl_poses).all() and np.isfinite(moved.root_trans).all()
 

@@ -2,7 +2,7 @@
 
 Method:
 
-1. every BVH clip is retargeted onto SMPL (:mod:`troupe.data.bvh`), resampled to the
+1. every BVH clip is retargeted onto SMPL (:mod:`troupe.data.retargeting`), resampled to the
    model's frame rate and put on the floor;
 2. its kinematic beats are the local minima of the mean joint speed (smoothed over
    KINEMATIC_SMOOTH_S), the music's beats come from :func:`troupe.audio.music_features`;
@@ -45,7 +45,7 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, skeleton
 from troupe.constants import FPS
-from troupe.data import bvh, choreo_synth, gdance
+from troupe.data import choreo_synth, gdance, retargeting
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_folder, check_output_folder
 
@@ -240,7 +240,7 @@ def import_clips(folder: Path, cfg: BuildConfig, progress: bool) -> list[Clip]:
         raise TroupeError(f"no .bvh files in {folder}")
     clips = []
     for path in tqdm(files, desc="importing mocap", unit="clip", disable=not progress):
-        motions = bvh.import_bvh_all(path, rig=cfg.rig, fps=cfg.fps, up=cfg.up, ground=True)
+        motions = retargeting.import_bvh_all(path, rig=cfg.rig, fps=cfg.fps, up=cfg.up, ground=True)
         for k, motion in enumerate(motions):
             name = str(path.relative_to(folder)) + (f"#{k}" if len(motions) > 1 else "")
             if len(motion.smpl_poses) < 3:
