@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import statistics
 import time
+from collections import Counter
 
 import numpy as np
 import torch
@@ -95,7 +96,7 @@ def attention_flops(calls) -> float:
 def time_linear(calls, dtype: torch.dtype) -> float:
     """Seconds for every recorded linear call run on its own (fresh contiguous inputs, ``dtype``)."""
     total = 0.0
-    for (r, i, o), count in _counts(calls).items():
+    for (r, i, o), count in Counter(calls).items():
         x, w, b = torch.randn(r, i, dtype=dtype), torch.randn(o, i, dtype=dtype), torch.randn(o, dtype=dtype)
         total += count * _best_time(lambda: F.linear(x, w, b))
     return total
@@ -105,17 +106,10 @@ def time_attention(calls, dtype: torch.dtype) -> float:
     """Seconds for every recorded attention call run on its own (same shapes, keys/values broadcast
     over the queries' batch dims where the model broadcasts them, ``dtype``)."""
     total = 0.0
-    for (q, k), count in _counts(calls).items():
+    for (q, k), count in Counter(calls).items():
         qq, kk, vv = torch.randn(q, dtype=dtype), torch.randn(k, dtype=dtype), torch.randn(k, dtype=dtype)
         total += count * _best_time(lambda: F.scaled_dot_product_attention(qq, kk, vv))
     return total
-
-
-def _counts(calls) -> dict:
-    out: dict = {}
-    for c in calls:
-        out[c] = out.get(c, 0) + 1
-    return out
 
 
 #: aten ops whose time counts as matrix products and as attention in :func:`in_model_shares`

@@ -159,6 +159,11 @@ def fit_normalizers(model: PDVAE, dataset: GroupWindowDataset, max_windows: int 
     model.music_norm.fit(items["music"])
 
 
+def _first_and_more(names: list[str]) -> str:
+    """``"a"``, or ``"a and 3 more"``: the first of a list of names for an error message."""
+    return names[0] + (f" and {len(names) - 1} more" if len(names) > 1 else "")
+
+
 def init_from(model: PDVAE, path: str | Path) -> dict[str, list[str]]:
     """Copy a checkpoint's weights and normalisers into ``model`` (in place).
 
@@ -171,8 +176,8 @@ def init_from(model: PDVAE, path: str | Path) -> dict[str, list[str]]:
     theirs, ours = source.state_dict(), model.state_dict()
     extra = sorted(set(theirs) - set(ours))
     if extra:
-        raise TroupeError(f"--init {path}: its model has parts this preset lacks ({extra[0]}"
-                          f"{f' and {len(extra) - 1} more' if len(extra) > 1 else ''}); use the preset it was trained with")
+        raise TroupeError(f"--init {path}: its model has parts this preset lacks ({_first_and_more(extra)}); "
+                          "use the preset it was trained with")
     wrong = [k for k, v in theirs.items() if v.shape != ours[k].shape]
     if wrong:
         k = wrong[0]
@@ -191,14 +196,9 @@ def is_primary_process() -> bool:
     return all(os.environ.get(v, "0") in ("", "0") for v in RANK_VARIABLES)
 
 
-def _resume_checkpoint(out: Path, resume: bool) -> Path | None:
-    """The checkpoint a secondary DDP process resumes from (the primary has checked the folder)."""
-    last = out / "checkpoints" / "last.ckpt"
-    return last if resume and last.is_file() else None
-
-
 def _check_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
-    """Validate the run folder; return the checkpoint to resume from, if any."""
+    """Validate the run folder; return the checkpoint to resume from, if any. (``overwrite`` only
+    lets a fresh run use a folder that holds files; nothing is deleted.)"""
     last = out / "checkpoints" / "last.ckpt"
     if resume:
         if not last.is_file():
@@ -233,7 +233,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     primary = is_primary_process()
     # only the launching process checks and writes the run folder: DDP re-runs this command in one
     # process per extra device (and on every node), and those find the folder already made
-    ckpt_path = _check_run_dir(out, resume, overwrite) if primary else _resume_checkpoint(out, resume)
+    ckpt_path = _check_run_dir(out, resume, overwrite or not primary)
     if resume:
         saved = json.loads((out / "config.json").read_text())
         cfg = TrainConfig.from_dict(saved).replace(optim=cfg.optim)  # the architecture is the run's own
@@ -386,8 +386,7 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE,
     state = {k[len("model."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("model.")}
     bad = [k for k, v in state.items() if not isinstance(v, torch.Tensor) or not torch.isfinite(v.float()).all()]
     if bad:
-        raise TroupeError(f"{path}: damaged weights (NaN, inf or not tensors in {bad[0]}"
-                          f"{f' and {len(bad) - 1} more' if len(bad) > 1 else ''})")
+        raise TroupeError(f"{path}: damaged weights (NaN, inf or not tensors in {_first_and_more(bad)})")
     try:
         model.load_state_dict(state)
     except RuntimeError as exc:
