@@ -14,7 +14,7 @@ from test_bvh import smpl_bvh_text
 
 from troupe import skeleton
 from troupe.cli import main
-from troupe.data import build, choreo_synth, gdance, music_synth
+from troupe.data import build, choreo_synth, feature_cache, gdance, music_synth
 from troupe.errors import TroupeError
 
 FPS = 30
@@ -148,7 +148,7 @@ def test_built_dataset_loads_and_is_on_the_beat(inputs):
     assert len(built) >= 10
 
     # the same clips, unwarped, against the same tracks
-    songs = [gdance.cached_music_features(p) for p in sorted((root / "songs").iterdir())]
+    songs = [feature_cache.cached_music_features(p) for p in sorted((root / "songs").iterdir())]
     raw = [beat_alignment(skeleton.smpl_to_joints(p, t), s.beat_frames) for p, t in clips for s in songs]
     assert np.mean(built) > np.mean(raw) + 0.2, (np.mean(built), np.mean(raw))
     try:

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from troupe import audio
-from troupe.data import gdance
+from troupe.data import feature_cache, gdance
 from troupe.data.windows import GroupWindowDataset, WindowConfig, collate, window_starts
 from troupe.errors import TroupeError
 from troupe.motion import MotionLayout
@@ -30,10 +30,10 @@ def test_reads_back_every_split(small_dataset):
 
 def test_features_are_cached_by_content(small_dataset, monkeypatch, tmp_path):
     wav = next((small_dataset / "music").glob("*.wav"))
-    first = gdance.cached_music_features(wav, cache=tmp_path)
+    first = feature_cache.cached_music_features(wav, cache=tmp_path)
     assert len(list((tmp_path / "features").glob("*.npz"))) == 1
     monkeypatch.setattr(audio, "music_features", lambda *a, **k: pytest.fail("cache was not used"))
-    again = gdance.cached_music_features(wav, cache=tmp_path)
+    again = feature_cache.cached_music_features(wav, cache=tmp_path)
     np.testing.assert_array_equal(first.features, again.features)
     np.testing.assert_array_equal(first.beat_frames, again.beat_frames)
 
@@ -203,17 +203,17 @@ def test_features_are_computed_in_parallel_once_and_invalidated(tmp_path):
     paths.append(tmp_path / "copy.wav")
     paths[-1].write_bytes(paths[0].read_bytes())  # same content: computed once
     cache = tmp_path / "cache"
-    assert gdance.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 3
+    assert feature_cache.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 3
     assert len(list((cache / "features").glob("*.npz"))) == 3
-    assert gdance.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 0
-    assert gdance.precompute_music_features(paths, fps=25, cache=cache, workers=2, progress=False) == 3
+    assert feature_cache.precompute_music_features(paths, cache=cache, workers=2, progress=False) == 0
+    assert feature_cache.precompute_music_features(paths, fps=25, cache=cache, workers=2, progress=False) == 3
     music_synth.write_wav(music_synth.synthesize("rock", 2.0, seed=9, sr=8000), paths[1])  # the file changes
-    assert gdance.precompute_music_features(paths, cache=cache, workers=1, progress=False) == 1
+    assert feature_cache.precompute_music_features(paths, cache=cache, workers=1, progress=False) == 1
     broken = tmp_path / "broken.wav"
     broken.write_bytes(b"RIFF....not audio")
-    assert gdance.precompute_music_features([broken], cache=cache, progress=False) == 1  # left for the reader
+    assert feature_cache.precompute_music_features([broken], cache=cache, progress=False) == 1  # left for the reader
     with pytest.raises(TroupeError, match="broken.wav"):
-        gdance.cached_music_features(broken, cache=cache)
+        feature_cache.cached_music_features(broken, cache=cache)
 
 
 def test_dataset_statistics_are_exact_and_cached(small_dataset, tmp_path, monkeypatch):

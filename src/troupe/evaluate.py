@@ -29,7 +29,7 @@ from tqdm import tqdm
 from troupe import __version__
 from troupe import metrics as M
 from troupe.choreography import Choreography, file_sha256
-from troupe.data import gdance
+from troupe.data import feature_cache, gdance
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path, check_output_path
 
@@ -139,7 +139,7 @@ def _beats_for(chor: Choreography, path: Path, reference: Path, notes: list[str]
                          f"sequence named {path.stem}; beat alignment skipped for it")
             return None
     try:
-        return gdance.cached_music_features(music, fps=chor.fps).beat_frames
+        return feature_cache.cached_music_features(music, fps=chor.fps).beat_frames
     except TroupeError as exc:
         notes.append(f"{path.name}: {exc}; beat alignment skipped for it")
         return None

@@ -186,7 +186,7 @@ def cmd_plot_curves(args: argparse.Namespace) -> None:
 
 def cmd_plot_beats(args: argparse.Namespace) -> None:
     from troupe import plots
-    from troupe.data.gdance import cached_music_features
+    from troupe.data.feature_cache import cached_music_features
 
     chor, music, name = load_dance(args.input, args.sequence, args.split)
     music = Path(args.music) if args.music else music

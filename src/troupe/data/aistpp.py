@@ -39,7 +39,7 @@ import numpy as np
 
 from troupe import skeleton
 from troupe.constants import FPS
-from troupe.data import gdance, safe_pickle
+from troupe.data import feature_cache, gdance, safe_pickle
 from troupe.data.gdance import GroupSequence
 from troupe.errors import TroupeError
 
@@ -208,4 +208,4 @@ def _precompute(root: Path, names: list[str], fps: int, cache: Path | None, work
             paths.append(find_aist_music(root, name))
         except TroupeError:
             pass  # reported when the sequence itself is loaded
-    gdance.precompute_music_features(paths, fps=fps, cache=cache, workers=workers, progress=progress)
+    feature_cache.precompute_music_features(paths, fps=fps, cache=cache, workers=workers, progress=progress)

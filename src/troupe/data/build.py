@@ -45,7 +45,7 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, skeleton
 from troupe.constants import FPS
-from troupe.data import choreo_synth, gdance, retargeting
+from troupe.data import choreo_synth, feature_cache, gdance, retargeting
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_folder, check_output_folder
 
@@ -256,10 +256,10 @@ def load_tracks(folder: Path, cfg: BuildConfig, workers: int | None, progress: b
     files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in gdance.MUSIC_SUFFIXES and p.is_file())
     if not files:
         raise TroupeError(f"no music files ({', '.join(gdance.MUSIC_SUFFIXES)}) in {folder}")
-    gdance.precompute_music_features(files, fps=cfg.fps, workers=workers, progress=progress)
+    feature_cache.precompute_music_features(files, fps=cfg.fps, workers=workers, progress=progress)
     tracks = []
     for path in files:
-        feats = gdance.cached_music_features(path, fps=cfg.fps)
+        feats = feature_cache.cached_music_features(path, fps=cfg.fps)
         tracks.append(Track(path, feats.beat_frames.astype(np.float64), feats.num_frames))
     return tracks
 
