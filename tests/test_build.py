@@ -14,7 +14,7 @@ from test_bvh import smpl_bvh_text
 
 from troupe import skeleton
 from troupe.cli import main
-from troupe.data import build, choreo_synth, feature_cache, gdance, music_synth
+from troupe.data import beat_warp, build, choreo_synth, feature_cache, gdance, music_synth
 from troupe.errors import TroupeError
 
 FPS = 30
@@ -33,22 +33,22 @@ def beat_alignment(joints: np.ndarray, music_beats: np.ndarray, sigma: float = 3
 def test_align_beats_puts_every_beat_on_the_music():
     music = 10.0 + 18.0 * np.arange(20)  # 100 BPM
     kin = 5.0 + 16.5 * np.arange(22)  # the clip runs 9 % fast
-    pairs = build.align_beats(kin, music, 370, FPS, 0.15)
+    pairs = beat_warp.align_beats(kin, music, 370, FPS, 0.15)
     assert len(pairs) >= 19
-    times = build.warp_times(pairs, 370, 370, FPS, 0.15)
+    times = beat_warp.warp_times(pairs, 370, 370, FPS, 0.15)
     rate = np.diff(times)
     assert rate.min() >= 0.85 - 1e-9 and rate.max() <= 1.15 + 1e-9
     shown = np.interp(kin, times, np.arange(len(times)))  # output frame of each kinematic beat
     inside = (kin > times[0]) & (kin < times[-1])
     assert np.abs(shown[inside][:, None] - music[None]).min(1).max() < 1.0
     # a tighter bound cannot absorb a 9 % tempo difference
-    assert len(build.align_beats(kin, music, 370, FPS, 0.02)) < 4
+    assert len(beat_warp.align_beats(kin, music, 370, FPS, 0.02)) < 4
 
 
 def test_align_beats_can_dance_at_half_time():
     music = 18.0 * np.arange(1, 20)
     kin = 36.0 * np.arange(1, 10) + 1.0
-    pairs = build.align_beats(kin, music, 360, FPS, 0.15)
+    pairs = beat_warp.align_beats(kin, music, 360, FPS, 0.15)
     assert len(pairs) == 9 and all(m in music for m, _ in pairs)
     assert np.all(np.diff([m for m, _ in pairs]) == 36)  # every other music beat
 
@@ -57,7 +57,7 @@ def test_kinematic_beats_of_a_swing():
     t = np.arange(120)
     poses = np.zeros((120, 72), dtype=np.float32)
     poses[:, 3 * skeleton.JOINT_INDEX["l_shoulder"] + 2] = np.sin(2 * np.pi * t / 20)  # period 20 frames
-    beats = build.kinematic_beats(poses, np.zeros((120, 3), dtype=np.float32), FPS)
+    beats = beat_warp.kinematic_beats(poses, np.zeros((120, 3), dtype=np.float32), FPS)
     assert np.allclose(np.diff(beats), 10, atol=1)  # the arm stops at both ends of its swing
     phase = (beats - 5) % 10
     assert np.all(np.minimum(phase, 10 - phase) <= 1)
@@ -67,13 +67,13 @@ def test_formation_keeps_dancers_apart_and_mirror_is_an_involution():
     rng = np.random.default_rng(0)
     t = np.linspace(0, 2 * np.pi, 50)
     swing = np.stack([2.0 * np.cos(t), np.ones_like(t), np.zeros_like(t)], -1)  # 2 m to either side
-    placed, spacing = build.place_in_formation(np.stack([swing, swing * [-1, 1, 1]] * 2), "line", rng)
+    placed, spacing = beat_warp.place_in_formation(np.stack([swing, swing * [-1, 1, 1]] * 2), "line", rng)
     xz = placed[..., [0, 2]]
     gaps = np.linalg.norm(xz[:, None] - xz[None], axis=-1)[~np.eye(4, dtype=bool)]
-    assert gaps.min() >= build.MIN_SEPARATION and spacing > choreo_synth.SLOT_DISTANCE
+    assert gaps.min() >= beat_warp.MIN_SEPARATION and spacing > choreo_synth.SLOT_DISTANCE
     poses = rng.normal(size=(5, 72)).astype(np.float32)
     trans = rng.normal(size=(5, 3)).astype(np.float32)
-    again = build.mirror(*build.mirror(poses, trans))
+    again = beat_warp.mirror(*beat_warp.mirror(poses, trans))
     np.testing.assert_allclose(again[0], poses)
     np.testing.assert_allclose(again[1], trans)
 
@@ -142,7 +142,7 @@ def test_built_dataset_loads_and_is_on_the_beat(inputs):
             joints = seq.joints()
             xz = seq.root_trans[..., [0, 2]]
             gaps = np.linalg.norm(xz[:, None] - xz[None], axis=-1)[~np.eye(seq.num_dancers, dtype=bool)]
-            assert gaps.min() >= build.MIN_SEPARATION - 1e-6
+            assert gaps.min() >= beat_warp.MIN_SEPARATION - 1e-6
             assert joints[..., 1].min() > -0.1  # on the floor, not under it
             built += [beat_alignment(joints[i], seq.music.beat_frames) for i in range(seq.num_dancers)]
     assert len(built) >= 10
