@@ -6,11 +6,14 @@ were never seen), every metric of ``troupe evaluate`` for:
 - ``test data`` -- the floor: the dataset's train split scored against its test split
   (what real dances of this kind score);
 - ``troupe`` -- the model, dancing to each test track with the test group's dancer count and
-  start positions;
+  start positions, as ``troupe generate`` runs it; and the same without beat snapping and root
+  sway (``--no-beat-snap --no-sway``: the model's own timing and the global predictor's paths);
 - ``random clips`` -- a random training group's dance (its dancers, repeated if too few), placed
   at the test group's start positions, with the test music;
 - ``retrieval`` -- the training group whose music features (mean and spread over time) are
-  nearest to the test track's, placed the same way.
+  nearest to the test track's, placed the same way;
+- both baselines again with beat snapping (:func:`troupe.beat_snap.snap_joints`), so that what
+  snapping adds is not counted as the model's.
 
 Then the model alone for 5, 10 and 100 dancers per track (the paper's Table 2 in spirit).
 Writes JSON and a markdown table. Usage:
@@ -26,25 +29,33 @@ import time
 
 import numpy as np
 
-from troupe import __version__, bench
+from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
 from troupe.data import gdance
 from troupe.evaluate import COLUMNS, Group, compare, set_features, single_torch_thread
 from troupe.generate import DanceGenerator
 
 
-def baseline_groups(kind: str, train, test, seed: int = 0) -> list[Group]:
+def baseline_groups(kind: str, train, test, seed: int = 0, snap: bool = False) -> list[Group]:
     rng = np.random.default_rng(seed)
     base = Baselines(train)
-    return [Group(seq.name, base.dance(kind, seq.music, seq.root_trans[:, 0][:, [0, 2]], seq.num_frames, rng),
-                  seq.fps, seq.music.beat_frames) for seq in test]
+    out = []
+    for seq in test:
+        joints = base.dance(kind, seq.music, seq.root_trans[:, 0][:, [0, 2]], seq.num_frames, rng)
+        if snap:
+            joints = beat_snap.snap_joints(joints, seq.music.beat_frames, seq.fps)
+        out.append(Group(seq.name, joints, seq.fps, seq.music.beat_frames))
+    return out
 
 
-def model_groups(gen: DanceGenerator, test, dancers: int | None = None, seed: int = 0) -> tuple[list[Group], float]:
+def model_groups(gen: DanceGenerator, test, dancers: int | None = None, seed: int = 0,
+                 **options) -> tuple[list[Group], float]:
+    """The model's dances for the test tracks and its dancer-frames per second; ``options`` go to
+    :meth:`DanceGenerator.generate` (e.g. ``beat_snap=False``)."""
     out, t0, frames = [], time.perf_counter(), 0
     for i, seq in enumerate(test):
         kw = {"start": seq.root_trans[:, 0][:, [0, 2]]} if dancers is None else {"formation_name": "grid"}
-        dance = gen.generate(seq.music, dancers=dancers or seq.num_dancers, seed=seed + i, **kw)
+        dance = gen.generate(seq.music, dancers=dancers or seq.num_dancers, seed=seed + i, **kw, **options)
         out.append(Group(seq.name, dance.joints, seq.fps, seq.music.beat_frames))
         frames += dance.num_dancers * dance.num_frames
     return out, frames / (time.perf_counter() - t0)
@@ -85,9 +96,14 @@ def main() -> None:
     dances, rate = model_groups(gen, test, seed=args.seed)
     rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),
                  "dancer_frames_per_s": rate})
+    dances, rate = model_groups(gen, test, seed=args.seed, beat_snap=False, sway=False)
+    rows.append({"method": "troupe, no beat snap, no sway", "metrics": compare(set_features(dances, progress=False),
+                                                                                ref), "dancer_frames_per_s": rate})
     for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
-        rows.append({"method": label, "metrics": compare(set_features(baseline_groups(kind, train, test, args.seed),
-                                                                      progress=False), ref)})
+        for snap in (False, True):
+            groups = baseline_groups(kind, train, test, args.seed, snap=snap)
+            rows.append({"method": label + (", beat-snapped" if snap else ""),
+                         "metrics": compare(set_features(groups, progress=False), ref)})
     scale_rows = []
     for n in args.scale:
         dances, rate = model_groups(gen, test[: args.scale_tracks], dancers=n, seed=args.seed)

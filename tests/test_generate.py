@@ -178,9 +178,10 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
 
 def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     """The tolerance of --precision bf16, on the shipped (tiny preset) model: every joint within 1 cm
-    of fp32 without foot locking; with it, a mean difference under 5 mm and 99 % of the joints
-    within 5 cm (a contact decision at its height or speed threshold may flip a frame, which moves
-    the held point of that contact)."""
+    of fp32 without foot locking and beat snapping; with them (the default), a mean difference under
+    5 mm and 99 % of the joints within 5 cm (a contact decision at its height or speed threshold may
+    flip a frame, which moves the held point of that contact; a kinematic beat found a frame apart
+    re-times the motion around it by a frame)."""
     from troupe.data import music_synth
     from troupe.generate import bf16_supported, resolve_precision
 
@@ -188,8 +189,8 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     music_synth.write_wav(music_synth.synthesize("house", 8.0, seed=2), song)
     gen = DanceGenerator.from_checkpoint()
     for lock in (False, True):
-        a = gen.generate(song, dancers=6, seed=1, precision="fp32", foot_lock=lock)
-        b = gen.generate(song, dancers=6, seed=1, precision="bf16", foot_lock=lock)
+        a = gen.generate(song, dancers=6, seed=1, precision="fp32", foot_lock=lock, beat_snap=lock)
+        b = gen.generate(song, dancers=6, seed=1, precision="bf16", foot_lock=lock, beat_snap=lock)
         assert a.meta["precision"] == "fp32" and b.meta["precision"] == "bf16"
         diff = np.abs(a.joints - b.joints)
         if lock:

@@ -34,12 +34,12 @@ import torch
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
-from troupe import __version__, audio, footlock, skeleton, spill
+from troupe import __version__, audio, beat_snap, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
 from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
-from troupe.model.global_motion import integrate
+from troupe.model.global_motion import integrate, root_sway
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.separation import resolve_collisions, separate_bodies
@@ -168,7 +168,8 @@ class DanceGenerator:
                  max_seconds: float = MAX_MUSIC_SECONDS,
                  on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
-                 every: float | str = 8.0, precision: str = "auto") -> Choreography:
+                 every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
+                 sway: bool = True) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -181,6 +182,10 @@ class DanceGenerator:
             batch: dancers decoded at once (bounds memory).
             on_progress: called with the fraction of windows done (0..1) after each window.
             foot_lock: hold each foot while it is in contact (:mod:`troupe.footlock`).
+            beat_snap: re-time each dancer so its kinematic beats land on the music's beats
+                (:mod:`troupe.beat_snap`).
+            sway: add the fast part of the decoder's own root path (side steps, weight shifts) to
+                the global motion predictor's travel (:func:`troupe.model.global_motion.root_sway`).
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
@@ -227,8 +232,9 @@ class DanceGenerator:
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
+        meta.update(beat_snap=bool(beat_snap), sway=bool(sway))
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes, bf16)
+                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway)
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
@@ -263,7 +269,7 @@ class DanceGenerator:
     @torch.no_grad()
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
-               bf16: bool = False):
+               bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -285,6 +291,7 @@ class DanceGenerator:
         root_xz = np.zeros((n, frames, 2), np.float32)
         root_xz[:, 0] = pos0
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
+        root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
@@ -317,6 +324,8 @@ class DanceGenerator:
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]
+                    if sway:  # the predictor's travel plus the fast part of the decoder's own root path
+                        v = v + root_sway(raw[..., root_slice][..., [0, 2]], self.cfg.fps)[None]
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
@@ -336,6 +345,8 @@ class DanceGenerator:
                 on_progress((wi + 1) / len(starts))
         bar.close()
         root_xz = root_xz[:, :total]
+        if beats is not None:
+            self._snap_to_beats(rot6d, contacts, height, root_xz, beats, total)
         if keys is not None:
             root_xz = follow_paths(root_xz, keys, self.cfg.fps)
         root_xz = resolve_collisions(root_xz)
@@ -362,6 +373,23 @@ class DanceGenerator:
         z0, s0 = prev
         mid = (s + s0 + w) / 2.0
         return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
+
+    def _snap_to_beats(self, rot6d, contacts, height, root_xz, beats, total) -> None:
+        """Re-time each dancer's first ``total`` frames of rotations, contacts, height and floor path
+        in place so its kinematic beats land on the music ``beats`` (frames; :mod:`troupe.beat_snap`)."""
+        fps = self.cfg.fps
+        for part in _dancer_chunks(len(root_xz), total):
+            d6 = np.asarray(rot6d[part, :total])
+            root = np.stack((root_xz[part, :, 0], height[part, :total], root_xz[part, :, 1]), axis=-1)
+            mats = skeleton.sixd_to_matrix(torch.from_numpy(d6).reshape(*d6.shape[:2], skeleton.NUM_JOINTS, 6))
+            joints = skeleton.forward_kinematics(mats, torch.from_numpy(root)).numpy()
+            for i, d in enumerate(range(part.start, part.stop)):
+                times = beat_snap.snap_times(beat_snap.joint_speed_minima(joints[i], fps), beats, total, fps)
+                rot6d[d, :total] = beat_snap.resample(d6[i], times)
+                contacts[d, :total] = beat_snap.resample(np.asarray(contacts[d, :total]), times)
+                height[d, :total] = beat_snap.resample(height[d, :total], times)
+                root_xz[d] = beat_snap.resample(root_xz[d], times)
+            spill.release(rot6d, contacts)
 
     def _neighbours(self, start_xz, chunk, earlier, win_xz):
         """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative

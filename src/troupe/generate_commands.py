@@ -24,7 +24,8 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
                          max_dancers=args.max_dancers, max_seconds=args.max_seconds,
                          foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
-                         every=args.every, precision=args.precision)
+                         every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
+                         sway=not args.no_sway)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -80,6 +81,7 @@ def _every(text: str) -> float | str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
+    from troupe.beat_snap import MAX_SHIFT_S
     from troupe.generate import DECODE_BATCH, PRECISIONS
     from troupe.start_positions import FORMATIONS
 
@@ -101,6 +103,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=_every, default=8.0, metavar="SECONDS|sections",
                    help="with --formations: change every SECONDS (default 8) or on the music's section changes")
     p.add_argument("--no-foot-lock", action="store_true", help="leave sliding feet as the model made them")
+    p.add_argument("--no-beat-snap", action="store_true",
+                   help=f"keep the model's timing (default: each dancer is re-timed, by at most {MAX_SHIFT_S:g} s, so that "
+                        "its slowest moments fall on the music's beats)")
+    p.add_argument("--no-sway", action="store_true",
+                   help="floor paths from the global motion predictor alone (default: plus the fast part of the "
+                        "decoder's own root motion, its steps and weight shifts)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where supported)")

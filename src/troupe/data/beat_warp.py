@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
-from scipy.signal import find_peaks
 
 from troupe import skeleton
+from troupe.beat_snap import joint_speed_minima
 from troupe.data import choreo_synth, gdance
 
-KINEMATIC_SMOOTH_S = 0.05  # Gaussian sigma (s) on the joint speed before finding minima
-MIN_BEAT_GAP_S = 0.15  # kinematic beats closer than this are one beat
 SKIP_COST = 0.5  # score lost per kinematic beat left off the music's beats (a match gains 1)
 RATE_COST = 0.1  # score lost per unit of |log rate|, so rates near 1 win ties
 MAX_SKIP_KINEMATIC = 4  # consecutive pairs are at most this many kinematic beats apart ...
@@ -29,13 +27,7 @@ def kinematic_beats(smpl_poses: np.ndarray, root_trans: np.ndarray, fps: float) 
 
     ``smpl_poses`` (t, 72), ``root_trans`` (t, 3) m.
     """
-    joints = skeleton.smpl_to_joints(smpl_poses, root_trans)
-    if len(joints) < 3:
-        return np.zeros(0, dtype=np.int64)
-    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps  # (t - 1,) m/s
-    speed = gaussian_filter1d(speed, KINEMATIC_SMOOTH_S * fps, mode="nearest")
-    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
-    return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
+    return joint_speed_minima(skeleton.smpl_to_joints(smpl_poses, root_trans), fps)
 
 
 def align_beats(kin: np.ndarray, music: np.ndarray, music_frames: int, fps: float,

@@ -12,6 +12,8 @@ Legend: ``b`` tracks, ``n`` dancers, ``t`` frames, ``k`` neighbours, ``c`` width
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -32,6 +34,57 @@ def integrate(start_xz: torch.Tensor, velocity_xz: torch.Tensor, fps: int) -> to
     """
     steps = torch.cumsum(velocity_xz[..., :-1, :] / fps, dim=-2)
     return torch.cat((start_xz.unsqueeze(-2), start_xz.unsqueeze(-2) + steps), dim=-2)
+
+
+#: Seconds over which :func:`root_sway` averages a path's velocity (its slow part).
+SWAY_WINDOW_S = 1.0
+#: Gaussian sigma (s) :func:`root_sway` smooths the path with first, so a one-frame glitch of the
+#: decoder's root does not become a velocity spike (a 2 Hz step keeps 95 % of its size).
+SWAY_SMOOTH_S = 0.05
+#: Sway faster than this (m/s) is scaled down to it; the synthetic training data's fastest is 1.35.
+MAX_SWAY_SPEED = 1.5
+
+
+def _gaussian_smooth(x: torch.Tensor, sigma_frames: float) -> torch.Tensor:
+    """``x`` (..., t, c) smoothed along t with a Gaussian; beyond the ends the path is mirrored
+    through its end points, so a straight path at constant speed stays exactly as it is."""
+    t = x.shape[-2]
+    radius = min(int(math.ceil(3 * sigma_frames)), t - 1)
+    if radius <= 0:
+        return x
+    k = torch.exp(-0.5 * (torch.arange(-radius, radius + 1, dtype=x.dtype, device=x.device) / sigma_frames) ** 2)
+    k = k / k.sum()
+    head = 2 * x[..., :1, :] - x[..., 1:radius + 1, :].flip(-2)
+    tail = 2 * x[..., -1:, :] - x[..., -radius - 1:-1, :].flip(-2)
+    padded = torch.cat((head, x, tail), dim=-2)
+    idx = torch.arange(t, device=x.device)[:, None] + torch.arange(2 * radius + 1, device=x.device)
+    return (padded[..., idx, :] * k[:, None]).sum(-2)
+
+
+def root_sway(path_xz: torch.Tensor, fps: int, window_s: float = SWAY_WINDOW_S,
+              smooth_s: float = SWAY_SMOOTH_S, max_speed: float = MAX_SWAY_SPEED) -> torch.Tensor:
+    """The fast part of a floor path's velocity: path (..., t, 2) m -> (..., t, 2) m/s.
+
+    The path is smoothed with a Gaussian of ``smooth_s``; its backward-difference velocity (frame 0
+    copies frame 1) minus that velocity's centred moving average over ``window_s`` (near the
+    ends, the average of the frames there) is the sway, scaled down where faster than
+    ``max_speed``. Generation adds this part of the decoder's own root path to the predictor's
+    velocity: the decoder's root moves with its steps and weight shifts, which a deterministic
+    predictor smooths away, while where the dancer travels stays the predictor's.
+    """
+    t = path_xz.shape[-2]
+    if t < 2:
+        return torch.zeros_like(path_xz)
+    path_xz = _gaussian_smooth(path_xz, smooth_s * fps)
+    v = (path_xz[..., 1:, :] - path_xz[..., :-1, :]) * fps
+    v = torch.cat((v[..., :1, :], v), dim=-2)
+    k = max(0, min(int(round(window_s * fps / 2)), t - 1))
+    c = torch.nn.functional.pad(torch.cumsum(v, dim=-2), (0, 0, 1, 0))  # c[i] = sum of v[:i]
+    idx = torch.arange(t, device=v.device)
+    lo, hi = (idx - k).clamp_min(0), (idx + k + 1).clamp_max(t)
+    sway = v - (c[..., hi, :] - c[..., lo, :]) / (hi - lo).to(v.dtype)[:, None]
+    speed = sway.norm(dim=-1, keepdim=True)
+    return sway * (max_speed / speed.clamp_min(max_speed))
 
 
 class NeighbourEncoder(nn.Sequential):

@@ -1,0 +1,109 @@
+"""Beat snapping: nudge each generated dancer in time so its kinematic beats land on the music's.
+
+A dance's kinematic beats are the moments its body is slowest (local minima of the mean joint
+speed, :func:`joint_speed_minima`); in real dancing many of them fall on
+the music's beats. The model places them near beats but not on them. Snapping re-times each
+dancer separately with a monotone, piecewise-linear time warp through anchors (music beat,
+kinematic beat): every music beat with a kinematic beat within ``max_shift_s`` is paired with the
+nearest one (each kinematic beat used once), and pairs are kept in time order while the playback
+rate between consecutive anchors stays within ``1 +- max_rate_change``. The warp keeps the first
+and last frames, so the dance still starts and ends with the music. Nothing is added or removed:
+the same motion plays slightly faster or slower between beats. A speed minimum is where a rate
+change is least visible.
+
+Legend: ``n`` dancers, ``t`` frames; times in frames at ``fps`` unless a name says seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from scipy.signal import find_peaks
+
+#: Gaussian sigma (s) on the joint speed before its minima are found.
+KINEMATIC_SMOOTH_S = 0.05
+#: Kinematic beats closer than this (s) are one beat.
+MIN_BEAT_GAP_S = 0.15
+#: A kinematic beat moves at most this far (s) to reach a music beat.
+MAX_SHIFT_S = 0.15
+#: The playback rate between anchors stays within 1 +- this.
+MAX_RATE_CHANGE = 0.35
+
+
+def joint_speed_minima(joints: np.ndarray, fps: float) -> np.ndarray:
+    """Kinematic beats of one dancer from world joints (t, 24, 3), m: frames (k,) int64 where the
+    mean joint speed, smoothed, has a local minimum (at least MIN_BEAT_GAP_S apart). ``troupe data
+    build`` finds a mocap clip's beats with it too."""
+    if len(joints) < 3:
+        return np.zeros(0, dtype=np.int64)
+    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps  # (t - 1,) m/s
+    speed = gaussian_filter1d(speed, KINEMATIC_SMOOTH_S * fps, mode="nearest")
+    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
+
+
+def snap_anchors(kinematic: np.ndarray, music: np.ndarray, frames: int, fps: float,
+                 max_shift_s: float = MAX_SHIFT_S, max_rate_change: float = MAX_RATE_CHANGE) -> np.ndarray:
+    """The warp's anchors (a, 2) float: rows (output frame, source frame), first (0, 0), last
+    (frames - 1, frames - 1), both columns strictly increasing.
+
+    ``kinematic`` (k,) and ``music`` (m,) are beat frames in [0, frames).
+    """
+    last = float(frames - 1)
+    anchors = [(0.0, 0.0)]
+    kin = np.unique(np.asarray(kinematic, dtype=np.float64))
+    beats = np.unique(np.asarray(music, dtype=np.float64))
+    beats = beats[(beats > 0) & (beats < last)]
+    if frames < 3 or kin.size == 0 or beats.size == 0:
+        return np.array([(0.0, 0.0), (last, last)])
+    idx = np.clip(np.searchsorted(kin, beats), 1, max(kin.size - 1, 1))
+    left, right = kin[idx - 1], kin[np.minimum(idx, kin.size - 1)]
+    nearest = np.where(np.abs(beats - left) <= np.abs(beats - right), left, right)
+    gap = np.abs(nearest - beats)
+    ok = gap <= max_shift_s * fps
+    # each kinematic beat pairs with the nearest music beat only
+    order = np.argsort(gap, kind="stable")
+    used: set[float] = set()
+    for i in order:
+        if ok[i] and nearest[i] in used:
+            ok[i] = False
+        elif ok[i]:
+            used.add(float(nearest[i]))
+    lo, hi = 1.0 - max_rate_change, 1.0 + max_rate_change
+    for b, k in zip(beats[ok], nearest[ok]):
+        b0, k0 = anchors[-1]
+        if not (b > b0 and k > k0 and k < last and lo <= (k - k0) / (b - b0) <= hi
+                and lo <= (last - k) / (last - b) <= hi):
+            continue
+        anchors.append((float(b), float(k)))
+    anchors.append((last, last))
+    return np.array(anchors)
+
+
+def snap_times(kinematic: np.ndarray, music: np.ndarray, frames: int, fps: float, **limits) -> np.ndarray:
+    """The source frame (fractional) to show at each output frame: (frames,) float64, increasing,
+    from 0 to frames - 1. ``limits``: ``max_shift_s`` / ``max_rate_change`` of :func:`snap_anchors`."""
+    a = snap_anchors(kinematic, music, frames, fps, **limits)
+    return np.interp(np.arange(frames, dtype=np.float64), a[:, 0], a[:, 1])
+
+
+def resample(x: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """``x`` (t, ...) read at fractional frames ``times`` (u,) by linear interpolation: (u, ...)."""
+    x = np.asarray(x)
+    i0 = np.clip(np.floor(times).astype(np.int64), 0, len(x) - 1)
+    i1 = np.minimum(i0 + 1, len(x) - 1)
+    w = (times - i0).reshape(-1, *([1] * (x.ndim - 1))).astype(np.float32 if x.dtype == np.float32 else np.float64)
+    return ((1.0 - w) * x[i0] + w * x[i1]).astype(x.dtype, copy=False)
+
+
+def snap_joints(joints: np.ndarray, music: np.ndarray, fps: float, **limits) -> np.ndarray:
+    """Beat snapping of finished dances given as world joints (n, t, 24, 3), m (each dancer
+    re-timed on its own, joints interpolated linearly): a new array of the same shape. ``music``:
+    beat frames; ``limits`` as in :func:`snap_anchors`. Used to snap the baselines too, so that a
+    comparison can separate what snapping adds from what the model does."""
+    j = np.asarray(joints)
+    out = np.empty_like(j)
+    for i in range(j.shape[0]):
+        times = snap_times(joint_speed_minima(j[i], fps), music, j.shape[1], fps, **limits)
+        out[i] = resample(j[i], times)
+    return out
