@@ -200,3 +200,29 @@ def test_primary_process_from_launcher_variables(monkeypatch):
         monkeypatch.setenv(v, "1")
         assert not is_primary_process(), v
         monkeypatch.setenv(v, "0")
+
+
+def test_set_overrides_any_config_field_and_rejects_bad_ones():
+    from troupe.config import override, preset
+
+    cfg = override(preset("tiny"), ["loss.kl=5e-3", "optim.warmup_steps=50", "model.siren_hidden=32,32",
+                                    "data.stride=none", "model.quadrature=false"])
+    assert cfg.loss.kl == 5e-3 and cfg.optim.warmup_steps == 50 and cfg.model.siren_hidden == (32, 32)
+    assert cfg.data.stride is None and cfg.model.quadrature is False
+    assert preset("tiny").loss.kl == 5e-4  # the preset itself is unchanged
+    for bad, words in (("loss.kl", "SECTION.FIELD=VALUE"), ("nope.kl=1", "no section"),
+                       ("loss.kk=1", "no field"), ("loss.kl=abc", "not a valid float"),
+                       ("loss.kl_warmup_steps=1.5", "not a valid int")):
+        with pytest.raises(TroupeError, match=words):
+            override(preset("tiny"), [bad])
+
+
+def test_cli_set_reaches_the_run_config_and_resume_refuses_to_change_the_loss(small_dataset, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--data", str(small_dataset), "--out", str(out), "--max-steps", "2", "--val-every", "2",
+            "--batch-size", "2", "--quiet", "--set", "loss.kl=0.002", "--set", "optim.warmup_steps=1"]
+    assert main(args) == 0
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["loss"]["kl"] == 0.002 and saved["optim"]["warmup_steps"] == 1
+    capsys.readouterr()
+    assert main(args + ["--resume"]) == 2 and "only optim" in capsys.readouterr().err

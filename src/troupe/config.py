@@ -179,6 +179,52 @@ def _build(cls: type, data: dict[str, Any], where: str):
     return cls(**kwargs)
 
 
+#: The sections of a :class:`TrainConfig` that :func:`override` may set.
+SECTIONS: tuple[str, ...] = ("model", "loss", "data", "optim")
+
+
+def _parse_value(text: str, default: Any, key: str) -> Any:
+    """``text`` read as the type of ``default`` (bool, int, float, str or a tuple of those; a field
+    whose default is None, such as ``data.stride``, takes an int or ``none``)."""
+    try:
+        if default is None:
+            return None if text.lower() == "none" else int(text)
+        if isinstance(default, bool):
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return text.lower() in ("true", "1")
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, tuple):
+            items = [t for t in text.replace(" ", "").split(",") if t]
+            return tuple(_parse_value(t, default[0], key) for t in items) if default else tuple(items)
+    except ValueError:
+        kind = "int or none" if default is None else type(default).__name__
+        raise TroupeError(f"--set {key}: {text!r} is not a valid {kind}") from None
+    return text
+
+
+def override(cfg: TrainConfig, assignments: list[str]) -> TrainConfig:
+    """``cfg`` with fields set from ``SECTION.FIELD=VALUE`` strings (``troupe train --set``), e.g.
+    ``loss.kl=5e-3`` or ``model.siren_hidden=64,64``; each value is read as the field's type."""
+    for item in assignments:
+        key, eq, text = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not eq or not dot:
+            raise TroupeError(f"--set takes SECTION.FIELD=VALUE (e.g. loss.kl=5e-3), got {item!r}")
+        if section not in SECTIONS:
+            raise TroupeError(f"--set {key}: no section {section!r}; choose from {', '.join(SECTIONS)}")
+        part = getattr(cfg, section)
+        names = [f.name for f in dataclasses.fields(part)]
+        if name not in names:
+            raise TroupeError(f"--set {key}: {section} has no field {name!r}; it has {', '.join(names)}")
+        value = _parse_value(text.strip(), getattr(part, name), key)
+        cfg = cfg.replace(**{section: dataclasses.replace(part, **{name: value})})
+    return cfg
+
+
 def preset(name: str) -> TrainConfig:
     """A named configuration: ``paper`` (the paper's sizes) or ``tiny`` (trains in minutes on 2 CPU cores)."""
     if name == "paper":

@@ -13,7 +13,8 @@ def _devices(text: str) -> str | int:
 
 
 def cmd_train(args: argparse.Namespace) -> None:
-    from troupe.config import preset
+    from troupe.config import override, preset
+    from troupe.errors import TroupeError
     from troupe.train import is_primary_process, train
 
     cfg = preset(args.preset)
@@ -22,6 +23,11 @@ def cmd_train(args: argparse.Namespace) -> None:
                                 ("grad_clip", args.grad_clip), ("max_nonfinite_steps", args.max_bad_steps))
              if v is not None}
     cfg = cfg.replace(optim=dataclasses.replace(cfg.optim, **optim), seed=args.seed)
+    fixed = [a for a in args.set if not a.strip().startswith("optim.")]
+    if args.resume and fixed:
+        raise TroupeError(f"--resume keeps the run's own model, loss and data settings; only optim.* may be set "
+                          f"(got {fixed[0]})")
+    cfg = override(cfg, args.set)
     result = train(args.data, args.out, cfg, resume=args.resume, overwrite=args.overwrite, init=args.init,
                    devices=args.devices,
                    num_nodes=args.num_nodes, strategy=args.strategy, accelerator=args.accelerator,
@@ -58,6 +64,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--init", metavar="CKPT",
                    help="start from this checkpoint's weights and normalisers (fine-tuning; parts the preset adds "
                         "keep their initialisation); the optimizer and step count start afresh")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="set any field of the run's configuration (sections model, loss, data, optim; see "
+                        "troupe/config.py), e.g. --set loss.kl=5e-3; repeatable; applied after the options above")
     p.add_argument("--precision", default="32-true",
                    help="Lightning precision: 32-true (default), bf16-mixed, 16-mixed")
     p.add_argument("--accelerator", default="auto", help="Lightning accelerator: auto, cpu, gpu (default auto)")
