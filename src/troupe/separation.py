@@ -62,12 +62,16 @@ def _dancers_near(xz: np.ndarray, moved: np.ndarray, margin: float) -> np.ndarra
     return np.flatnonzero(near)
 
 
+#: Frames (Gaussian sigma) over which the capsule pass smooths each push in time.
+BODY_PUSH_SIGMA = 4.0
+
+
 def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
                     in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 
     Per iteration, every intersecting (frame, i, j) pushes i and j ``step`` m apart along their
-    pelvis separation; the pushes are smoothed over time (sigma 4 frames) so nobody jitters.
+    pelvis separation; the pushes are smoothed over time (BODY_PUSH_SIGMA frames) so nobody jitters.
     Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged. ``in_place``
     moves ``joints`` itself (for a scratch array: it is read and written in blocks, never whole).
     """
@@ -80,10 +84,12 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
         if len(hits) == 0:
             break
         f, i, j = hits.T
-        # a push reaches 3 sigma (12 frames) either side: only those frames can change or collide anew,
-        # and only between a pushed dancer and those whose floor boxes come within 1.5 m of it there
+        # a push reaches as far as the Gaussian filter's kernel (scipy truncates it at 4 sigma: 16 frames)
+        # either side: only those frames can change or collide anew, and only between a pushed dancer and
+        # those whose floor boxes come within 1.5 m of it there
         near = np.zeros(joints.shape[1], bool)
-        for k in range(-12, 13):
+        reach = int(4.0 * BODY_PUSH_SIGMA + 0.5)
+        for k in range(-reach, reach + 1):
             near[np.clip(f + k, 0, joints.shape[1] - 1)] = True
         frames = np.flatnonzero(near)
         who = _dancers_near(root[:, frames][..., [0, 2]], np.unique(np.concatenate((i, j))), margin=1.5)
@@ -93,7 +99,7 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
         push = np.zeros(root.shape[:2] + (2,))
         np.add.at(push, (i, f), -0.5 * step * unit)
         np.add.at(push, (j, f), 0.5 * step * unit)
-        push = gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 3.0
+        push = gaussian_filter1d(push, sigma=BODY_PUSH_SIGMA, axis=1, mode="nearest") * 3.0
         root[..., [0, 2]] += push.astype(root.dtype)
         _shift_in_blocks(joints, push)
     return joints, root
