@@ -17,8 +17,11 @@ Legend: ``n`` dancers, ``t`` frames; times in frames at ``fps`` unless a name sa
 from __future__ import annotations
 
 import numpy as np
+import torch
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
+
+from troupe import skeleton, spill
 
 #: Gaussian sigma (s) on the joint speed before its minima are found.
 KINEMATIC_SMOOTH_S = 0.05
@@ -96,14 +99,35 @@ def resample(x: np.ndarray, times: np.ndarray) -> np.ndarray:
     return ((1.0 - w) * x[i0] + w * x[i1]).astype(x.dtype, copy=False)
 
 
+def dancer_times(joints: np.ndarray, music: np.ndarray, fps: float, **limits) -> np.ndarray:
+    """:func:`snap_times` for one dancer's world joints (t, 24, 3), m: (t,) source frames."""
+    return snap_times(joint_speed_minima(joints, fps), music, len(joints), fps, **limits)
+
+
 def snap_joints(joints: np.ndarray, music: np.ndarray, fps: float, **limits) -> np.ndarray:
     """Beat snapping of finished dances given as world joints (n, t, 24, 3), m (each dancer
     re-timed on its own, joints interpolated linearly): a new array of the same shape. ``music``:
     beat frames; ``limits`` as in :func:`snap_anchors`. Used to snap the baselines too, so that a
     comparison can separate what snapping adds from what the model does."""
     j = np.asarray(joints)
-    out = np.empty_like(j)
-    for i in range(j.shape[0]):
-        times = snap_times(joint_speed_minima(j[i], fps), music, j.shape[1], fps, **limits)
-        out[i] = resample(j[i], times)
-    return out
+    return np.stack([resample(d, dancer_times(d, music, fps, **limits)) for d in j]) if len(j) else j.copy()
+
+
+def snap_dance(rot6d: np.ndarray, contacts: np.ndarray, height: np.ndarray, root_xz: np.ndarray,
+               music: np.ndarray, frames: int, fps: float, chunks: list[slice]) -> None:
+    """Beat snapping of a dance while it is generated, in place on its first ``frames`` frames:
+    6D rotations (n, >= frames, 144), contacts (n, >= frames, 4), root height (n, >= frames) m and
+    floor path (n, frames, 2) m. Joints come from forward kinematics one dancer chunk of ``chunks``
+    at a time (the arrays may be scratch files: :mod:`troupe.spill`)."""
+    for part in chunks:
+        d6 = np.asarray(rot6d[part, :frames])
+        root = np.stack((root_xz[part, :, 0], height[part, :frames], root_xz[part, :, 1]), axis=-1)
+        mats = skeleton.sixd_to_matrix(torch.from_numpy(d6).reshape(*d6.shape[:2], skeleton.NUM_JOINTS, 6))
+        joints = skeleton.forward_kinematics(mats, torch.from_numpy(root)).numpy()
+        for i, d in enumerate(range(part.start, part.stop)):
+            times = dancer_times(joints[i], music, fps)
+            rot6d[d, :frames] = resample(d6[i], times)
+            contacts[d, :frames] = resample(np.asarray(contacts[d, :frames]), times)
+            height[d, :frames] = resample(height[d, :frames], times)
+            root_xz[d] = resample(root_xz[d], times)
+        spill.release(rot6d, contacts)

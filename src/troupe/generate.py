@@ -346,7 +346,8 @@ class DanceGenerator:
         bar.close()
         root_xz = root_xz[:, :total]
         if beats is not None:
-            self._snap_to_beats(rot6d, contacts, height, root_xz, beats, total)
+            beat_snap.snap_dance(rot6d, contacts, height, root_xz, beats, total, self.cfg.fps,
+                                 _dancer_chunks(n, total))
         if keys is not None:
             root_xz = follow_paths(root_xz, keys, self.cfg.fps)
         root_xz = resolve_collisions(root_xz)
@@ -373,23 +374,6 @@ class DanceGenerator:
         z0, s0 = prev
         mid = (s + s0 + w) / 2.0
         return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
-
-    def _snap_to_beats(self, rot6d, contacts, height, root_xz, beats, total) -> None:
-        """Re-time each dancer's first ``total`` frames of rotations, contacts, height and floor path
-        in place so its kinematic beats land on the music ``beats`` (frames; :mod:`troupe.beat_snap`)."""
-        fps = self.cfg.fps
-        for part in _dancer_chunks(len(root_xz), total):
-            d6 = np.asarray(rot6d[part, :total])
-            root = np.stack((root_xz[part, :, 0], height[part, :total], root_xz[part, :, 1]), axis=-1)
-            mats = skeleton.sixd_to_matrix(torch.from_numpy(d6).reshape(*d6.shape[:2], skeleton.NUM_JOINTS, 6))
-            joints = skeleton.forward_kinematics(mats, torch.from_numpy(root)).numpy()
-            for i, d in enumerate(range(part.start, part.stop)):
-                times = beat_snap.snap_times(beat_snap.joint_speed_minima(joints[i], fps), beats, total, fps)
-                rot6d[d, :total] = beat_snap.resample(d6[i], times)
-                contacts[d, :total] = beat_snap.resample(np.asarray(contacts[d, :total]), times)
-                height[d, :total] = beat_snap.resample(height[d, :total], times)
-                root_xz[d] = beat_snap.resample(root_xz[d], times)
-            spill.release(rot6d, contacts)
 
     def _neighbours(self, start_xz, chunk, earlier, win_xz):
         """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative
