@@ -56,10 +56,28 @@ def test_snapping_puts_off_beat_motion_on_the_beat():
     before = metrics.beat_align_bailando(late, beats, FPS).mean()
     after = metrics.beat_align_bailando(beat_snap.snap_joints(late, beats, FPS), beats, FPS).mean()
     assert before < 0.3 and after > 0.8
-    # motion already on the beat moves by at most a frame (where a minimum between two frames is put)
+    # motion already on the beat moves by at most half a frame: here the slowest step is the one
+    # from the beat's frame to the next, so its time is half a frame after the beat
     on = pulsing_dance(frames, period, offset=0)[0]
-    times = beat_snap.snap_times(beat_snap.joint_speed_minima(on, FPS), beats, frames, FPS)
-    assert np.abs(times - np.arange(frames)).max() <= 1.0 + 1e-9
+    kin = beat_snap.kinematic_beat_times(on, FPS)
+    assert len(kin) == len(beats) and np.allclose(kin - beats, 0.5, atol=1e-3)
+    times = beat_snap.dancer_times(on, beats, FPS)
+    assert np.abs(times - np.arange(frames)).max() <= 0.6  # the cubic bends a little between anchors
+
+
+def test_the_warp_is_smooth_keeps_its_anchors_and_never_leaves_the_rate_limit():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        beats = np.sort(rng.choice(np.arange(5, 295), 25, replace=False))
+        kin = np.sort(rng.uniform(1, 298, 30))
+        a = beat_snap.snap_anchors(kin, beats, 300, FPS)
+        times = beat_snap.warp_times(a, 300)
+        assert np.allclose(times[a[:, 0].astype(int)], a[:, 1])
+        rate = np.diff(times)
+        assert rate.min() >= 1 - beat_snap.MAX_RATE_CHANGE - 1e-9 and rate.max() <= 1 + beat_snap.MAX_RATE_CHANGE + 1e-9
+    # where the cubic is free to, the rate changes gradually (a straight warp jumps 0.2 at the anchor)
+    times = beat_snap.warp_times(np.array([[0, 0], [100, 110], [299, 299]], dtype=float), 300)
+    assert np.abs(np.diff(times, 2)).max() < 0.01
 
 
 def test_root_sway_is_the_fast_part_of_the_velocity():

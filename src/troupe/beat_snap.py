@@ -1,13 +1,19 @@
 """Beat snapping: nudge each generated dancer in time so its kinematic beats land on the music's.
 
 A dance's kinematic beats are the moments its body is slowest (local minima of the mean joint
-speed, :func:`joint_speed_minima`); in real dancing many of them fall on
-the music's beats. The model places them near beats but not on them. Snapping re-times each
-dancer separately with a monotone, piecewise-linear time warp through anchors (music beat,
+speed); in real dancing many of them fall on the music's beats. Snapping finds them as the field's
+beat alignment score defines a motion beat (Bailando: the speed smoothed by a Gaussian of 83 ms,
+:data:`troupe.metrics.beat.BAILANDO_SMOOTH_S`), to a fraction of a frame
+(:func:`kinematic_beat_times`), so that a beat moved onto the music is where the score looks for it.
+
+The model places kinematic beats near the music's beats but not on them. Snapping re-times each
+dancer separately with a monotone time warp through anchors (music beat,
 kinematic beat): every music beat with a kinematic beat within ``max_shift_s`` is paired with the
 nearest one (each kinematic beat used once), and pairs are kept in time order while the playback
-rate between consecutive anchors stays within ``1 +- max_rate_change``. The warp keeps the first
-and last frames, so the dance still starts and ends with the music. Nothing is added or removed:
+rate between consecutive anchors stays within ``1 +- max_rate_change``. The warp through the anchors
+is a monotone cubic (:func:`warp_times`), so the playback rate changes smoothly: a rate that jumps
+at an anchor would move the body's slowest moment off it. The warp keeps the first and last
+frames, so the dance still starts and ends with the music. Nothing is added or removed:
 the same motion plays slightly faster or slower between beats. A speed minimum is where a rate
 change is least visible.
 
@@ -18,12 +24,15 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.interpolate import PchipInterpolator
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from troupe import skeleton, spill
+from troupe.metrics.beat import BAILANDO_SMOOTH_S
 
-#: Gaussian sigma (s) on the joint speed before its minima are found.
+#: Gaussian sigma (s) on the joint speed before its minima are found by :func:`joint_speed_minima`
+#: (``troupe data build``); snapping smooths by the beat score's own BAILANDO_SMOOTH_S.
 KINEMATIC_SMOOTH_S = 0.05
 #: Kinematic beats closer than this (s) are one beat.
 MIN_BEAT_GAP_S = 0.15
@@ -43,6 +52,26 @@ def joint_speed_minima(joints: np.ndarray, fps: float) -> np.ndarray:
     speed = gaussian_filter1d(speed, KINEMATIC_SMOOTH_S * fps, mode="nearest")
     minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
     return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
+
+
+def kinematic_beat_times(joints: np.ndarray, fps: float, smooth_s: float = BAILANDO_SMOOTH_S) -> np.ndarray:
+    """Kinematic beats of one dancer from world joints (t, 24, 3), m, to a fraction of a frame:
+    times (k,) float64 in frames, increasing, at least MIN_BEAT_GAP_S apart.
+
+    The mean joint speed between frames i and i + 1 belongs to time i + 0.5; it is smoothed by a
+    Gaussian of ``smooth_s`` seconds, and each local minimum is refined by the parabola through
+    it and its two neighbours (at most half a frame either way).
+    """
+    if len(joints) < 4:
+        return np.zeros(0)
+    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps  # (t - 1,) m/s
+    speed = gaussian_filter1d(speed.astype(np.float64), smooth_s * fps, mode="nearest")
+    k, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    k = k[(k > 0) & (k < len(speed) - 1)]
+    before, at, after = speed[k - 1], speed[k], speed[k + 1]
+    curve = before - 2.0 * at + after
+    delta = np.where(curve > 0, 0.5 * (before - after) / np.where(curve > 0, curve, 1.0), 0.0)
+    return k + 0.5 + np.clip(delta, -0.5, 0.5)
 
 
 def snap_anchors(kinematic: np.ndarray, music: np.ndarray, frames: int, fps: float,
@@ -83,11 +112,35 @@ def snap_anchors(kinematic: np.ndarray, music: np.ndarray, frames: int, fps: flo
     return np.array(anchors)
 
 
+def warp_times(anchors: np.ndarray, frames: int, max_rate_change: float = MAX_RATE_CHANGE) -> np.ndarray:
+    """The warp through ``anchors`` (a, 2) (rows output frame, source frame, both increasing, from
+    (0, 0) to (frames - 1, frames - 1)) read at every output frame: (frames,) float64.
+
+    A monotone cubic (PCHIP) through the anchors, so the rate has no jumps; between two anchors
+    where the cubic's frame-to-frame rate would leave ``1 +- max_rate_change`` (a short gap
+    between two different rates), the straight line is used instead, whose rate is within the
+    limit by :func:`snap_anchors`' choice.
+    """
+    out = np.arange(frames, dtype=np.float64)
+    if len(anchors) < 3:
+        return np.interp(out, anchors[:, 0], anchors[:, 1])
+    smooth = PchipInterpolator(anchors[:, 0], anchors[:, 1])(out)
+    straight = np.interp(out, anchors[:, 0], anchors[:, 1])
+    segment = np.clip(np.searchsorted(anchors[:, 0], out, side="right") - 1, 0, len(anchors) - 2)
+    rate = np.diff(smooth, prepend=smooth[0] - 1.0)
+    bad = np.abs(rate - 1.0) > max_rate_change
+    # a frame's rate spans the step from the frame before: a bad step condemns both segments
+    worst = np.zeros(len(anchors) - 1, dtype=bool)
+    worst[segment[bad]] = True
+    worst[np.clip(segment[bad] - 1, 0, None)] = True
+    return np.where(worst[segment], straight, smooth)
+
+
 def snap_times(kinematic: np.ndarray, music: np.ndarray, frames: int, fps: float, **limits) -> np.ndarray:
     """The source frame (fractional) to show at each output frame: (frames,) float64, increasing,
     from 0 to frames - 1. ``limits``: ``max_shift_s`` / ``max_rate_change`` of :func:`snap_anchors`."""
     a = snap_anchors(kinematic, music, frames, fps, **limits)
-    return np.interp(np.arange(frames, dtype=np.float64), a[:, 0], a[:, 1])
+    return warp_times(a, frames, limits.get("max_rate_change", MAX_RATE_CHANGE))
 
 
 def resample(x: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -101,7 +154,7 @@ def resample(x: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 def dancer_times(joints: np.ndarray, music: np.ndarray, fps: float, **limits) -> np.ndarray:
     """:func:`snap_times` for one dancer's world joints (t, 24, 3), m: (t,) source frames."""
-    return snap_times(joint_speed_minima(joints, fps), music, len(joints), fps, **limits)
+    return snap_times(kinematic_beat_times(joints, fps), music, len(joints), fps, **limits)
 
 
 def snap_joints(joints: np.ndarray, music: np.ndarray, fps: float, **limits) -> np.ndarray:
