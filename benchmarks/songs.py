@@ -3,7 +3,9 @@
 What a user gets from ``troupe generate SONG --dancers 12``: for each audio file, the model's dance
 (its default formation and start positions, seeds 0..``--seeds``-1) and two baselines on the same
 music, with the same dancer count and start positions (``troupe.baselines``, training split of
-``--data``): random training clips (``--draws`` different draws) and music-nearest retrieval. Scores
+``--data``): random training clips (``--draws`` different draws) and music-nearest retrieval, each
+also beat-snapped as the generator snaps its dances (:func:`troupe.beat_snap.snap_joints`), so
+that what snapping adds is not counted as the model's. Scores
 per dance: BAS (beat alignment against the song's own beats), MMC, PFC, foot skate and TIF (body
 intersections). Writes JSON and a markdown table. Default songs: the three MP3s of Debian's
 ``asc-music`` package (``apt-get install asc-music``) if present, else three tracks synthesised by
@@ -23,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, bench
+from troupe import __version__, beat_snap, bench
 from troupe.audio import music_features
 from troupe.baselines import Baselines
 from troupe.data import gdance
@@ -32,6 +34,7 @@ from troupe.generate import DanceGenerator
 
 ASC_MUSIC = Path("/usr/share/games/asc/music")
 SCORES = ("bas", "mmc", "pfc", "skate", "tif")
+METHODS = ("troupe", "random clips", "random clips, beat-snapped", "retrieval", "retrieval, beat-snapped")
 
 
 def default_songs(tmp: Path) -> list[Path]:
@@ -59,7 +62,7 @@ def markdown(songs: list[dict]) -> str:
     head = "| song | length | method | " + " | ".join(k.upper() if k != "skate" else "Skate" for k in SCORES) + " |"
     lines = [head, "|" + "---|" * (len(SCORES) + 3)]
     for song in songs:
-        for method in ("troupe", "random clips", "retrieval"):
+        for method in METHODS:
             s = song["mean"][method]
             cells = " | ".join(f"{s[k]:.3f}" for k in SCORES)
             lines.append(f"| {song['song']} | {song['seconds']:.0f} s | {method} | {cells} |")
@@ -87,7 +90,7 @@ def main() -> None:
         for path in paths:
             t0 = time.perf_counter()
             music = music_features(path, duration=args.duration)
-            per = {"troupe": [], "random clips": [], "retrieval": []}
+            per = {method: [] for method in METHODS}
             starts = None
             for seed in range(args.seeds):
                 dance = gen.generate(music, dancers=args.dancers, seed=seed)
@@ -97,11 +100,12 @@ def main() -> None:
             frames = len(music.features)
             rng = np.random.default_rng(0)
             with single_torch_thread():
-                for _ in range(args.draws):
-                    joints = base.dance("random", music, starts, frames, rng)
-                    per["random clips"].append(scores_of(path.stem, joints, music.fps, music.beat_frames))
-                joints = base.dance("retrieval", music, starts, frames, rng)
-                per["retrieval"].append(scores_of(path.stem, joints, music.fps, music.beat_frames))
+                for kind in ["random"] * args.draws + ["retrieval"]:
+                    joints = base.dance(kind, music, starts, frames, rng)
+                    name = "random clips" if kind == "random" else kind
+                    per[name].append(scores_of(path.stem, joints, music.fps, music.beat_frames))
+                    snapped = beat_snap.snap_joints(joints, music.beat_frames, music.fps)
+                    per[f"{name}, beat-snapped"].append(scores_of(path.stem, snapped, music.fps, music.beat_frames))
             results.append({"song": path.name, "seconds": frames / music.fps, "tempo_bpm": music.tempo_bpm,
                             "beats": int(len(music.beat_frames)), "runs": per,
                             "mean": {k: mean_scores(v) for k, v in per.items()},

@@ -7,7 +7,7 @@ import torch
 from troupe import beat_snap, metrics
 from troupe.data import music_synth
 from troupe.generate import DanceGenerator
-from troupe.model.global_motion import MAX_SWAY_SPEED, root_sway
+from troupe.model.global_motion import MAX_SWAY_SPEED, SWAY_SMOOTH_S, root_bounce, root_sway
 
 FPS = 30
 
@@ -97,6 +97,21 @@ def test_root_sway_is_the_fast_part_of_the_velocity():
     glitch = travel.clone()
     glitch[150, 0] += 0.2
     assert root_sway(glitch, FPS).norm(dim=-1).max() <= MAX_SWAY_SPEED + 1e-9
+
+
+def test_root_bounce_is_the_fast_part_of_the_height():
+    t = torch.arange(300, dtype=torch.float64) / FPS
+    slow = 0.9 + 0.1 * t / t[-1]  # rising slowly over 10 s: no bounce (the half-second ends
+    flat = root_bounce(slow, FPS)  # average one-sided, so there a trend leaves a little)
+    assert flat[15:-15].abs().max() < 1e-9 and flat.abs().max() < 3e-3
+    bob = 0.03 * torch.sin(2 * np.pi * 2.0 * t)  # a 2 Hz bounce on top
+    bounce = root_bounce((slow + bob)[None], FPS)[0]
+    inner = slice(30, 270)
+    assert torch.corrcoef(torch.stack((bounce[inner], bob[inner])))[0, 1] > 0.99
+    # the 50 ms Gaussian keeps exp(-2 pi^2 sigma^2 f^2) = 82 % of a 2 Hz bounce
+    kept = np.exp(-2 * np.pi ** 2 * SWAY_SMOOTH_S ** 2 * 2.0 ** 2)
+    assert abs(bounce[inner].std() / bob[inner].std() - kept) < 0.03
+    assert root_bounce(torch.ones(1), FPS).shape == (1,)
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ from troupe.choreography import Choreography, file_sha256
 from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
-from troupe.model.global_motion import integrate, root_sway
+from troupe.model.global_motion import integrate, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.separation import resolve_collisions, separate_bodies
@@ -185,7 +185,8 @@ class DanceGenerator:
             beat_snap: re-time each dancer so its kinematic beats land on the music's beats
                 (:mod:`troupe.beat_snap`).
             sway: add the fast part of the decoder's own root path (side steps, weight shifts) to
-                the global motion predictor's travel (:func:`troupe.model.global_motion.root_sway`).
+                the global motion predictor's travel, and of its root height (bounce) to the
+                predictor's height (:func:`troupe.model.global_motion.root_sway`, ``root_bounce``).
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
@@ -324,8 +325,9 @@ class DanceGenerator:
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]
-                    if sway:  # the predictor's travel plus the fast part of the decoder's own root path
+                    if sway:  # the predictor's travel and height plus the fast part of the decoder's root
                         v = v + root_sway(raw[..., root_slice][..., [0, 2]], self.cfg.fps)[None]
+                        h = h + root_bounce(raw[..., root_slice][..., 1], self.cfg.fps)[None]
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()

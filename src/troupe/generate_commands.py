@@ -107,8 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"keep the model's timing (default: each dancer is re-timed, by at most {MAX_SHIFT_S:g} s, so that "
                         "its slowest moments fall on the music's beats)")
     p.add_argument("--no-sway", action="store_true",
-                   help="floor paths from the global motion predictor alone (default: plus the fast part of the "
-                        "decoder's own root motion, its steps and weight shifts)")
+                   help="root paths and heights from the global motion predictor alone (default: plus the fast "
+                        "part of the decoder's own root motion, its steps, weight shifts and bounce)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where supported)")

@@ -36,10 +36,11 @@ def integrate(start_xz: torch.Tensor, velocity_xz: torch.Tensor, fps: int) -> to
     return torch.cat((start_xz.unsqueeze(-2), start_xz.unsqueeze(-2) + steps), dim=-2)
 
 
-#: Seconds over which :func:`root_sway` averages a path's velocity (its slow part).
+#: Seconds over which :func:`root_sway` averages a path's velocity and :func:`root_bounce` a height
+#: (their slow parts).
 SWAY_WINDOW_S = 1.0
-#: Gaussian sigma (s) :func:`root_sway` smooths the path with first, so a one-frame glitch of the
-#: decoder's root does not become a velocity spike (a 2 Hz step keeps 95 % of its size).
+#: Gaussian sigma (s) :func:`root_sway` and :func:`root_bounce` smooth the decoder's root with first,
+#: so a one-frame glitch does not become a velocity spike (a 2 Hz sway keeps 82 % of its size).
 SWAY_SMOOTH_S = 0.05
 #: Sway faster than this (m/s) is scaled down to it; the synthetic training data's fastest is 1.35.
 MAX_SWAY_SPEED = 1.5
@@ -61,6 +62,17 @@ def _gaussian_smooth(x: torch.Tensor, sigma_frames: float) -> torch.Tensor:
     return (padded[..., idx, :] * k[:, None]).sum(-2)
 
 
+def _fast_part(x: torch.Tensor, fps: int, window_s: float) -> torch.Tensor:
+    """``x`` (..., t, c) minus its centred moving average over ``window_s`` (near the ends, the
+    average of the frames there)."""
+    t = x.shape[-2]
+    k = max(0, min(int(round(window_s * fps / 2)), t - 1))
+    c = torch.nn.functional.pad(torch.cumsum(x, dim=-2), (0, 0, 1, 0))  # c[i] = sum of x[:i]
+    idx = torch.arange(t, device=x.device)
+    lo, hi = (idx - k).clamp_min(0), (idx + k + 1).clamp_max(t)
+    return x - (c[..., hi, :] - c[..., lo, :]) / (hi - lo).to(x.dtype)[:, None]
+
+
 def root_sway(path_xz: torch.Tensor, fps: int, window_s: float = SWAY_WINDOW_S,
               smooth_s: float = SWAY_SMOOTH_S, max_speed: float = MAX_SWAY_SPEED) -> torch.Tensor:
     """The fast part of a floor path's velocity: path (..., t, 2) m -> (..., t, 2) m/s.
@@ -72,19 +84,29 @@ def root_sway(path_xz: torch.Tensor, fps: int, window_s: float = SWAY_WINDOW_S,
     velocity: the decoder's root moves with its steps and weight shifts, which a deterministic
     predictor smooths away, while where the dancer travels stays the predictor's.
     """
-    t = path_xz.shape[-2]
-    if t < 2:
+    if path_xz.shape[-2] < 2:
         return torch.zeros_like(path_xz)
     path_xz = _gaussian_smooth(path_xz, smooth_s * fps)
     v = (path_xz[..., 1:, :] - path_xz[..., :-1, :]) * fps
-    v = torch.cat((v[..., :1, :], v), dim=-2)
-    k = max(0, min(int(round(window_s * fps / 2)), t - 1))
-    c = torch.nn.functional.pad(torch.cumsum(v, dim=-2), (0, 0, 1, 0))  # c[i] = sum of v[:i]
-    idx = torch.arange(t, device=v.device)
-    lo, hi = (idx - k).clamp_min(0), (idx + k + 1).clamp_max(t)
-    sway = v - (c[..., hi, :] - c[..., lo, :]) / (hi - lo).to(v.dtype)[:, None]
+    sway = _fast_part(torch.cat((v[..., :1, :], v), dim=-2), fps, window_s)
     speed = sway.norm(dim=-1, keepdim=True)
     return sway * (max_speed / speed.clamp_min(max_speed))
+
+
+def root_bounce(height: torch.Tensor, fps: int, window_s: float = SWAY_WINDOW_S,
+                smooth_s: float = SWAY_SMOOTH_S) -> torch.Tensor:
+    """The fast part of a root height: (..., t) m -> (..., t) m, averaging 0 over ``window_s``.
+
+    The height smoothed with a Gaussian of ``smooth_s``, minus its centred moving average over
+    ``window_s`` (near the ends, the average of the frames there). Generation adds the decoder's
+    bounce to the predictor's height, the vertical counterpart of :func:`root_sway`: the
+    decoder's pose bends its knees with its own root's bounce, which the predictor's smooth
+    height leaves out; the slow level (a crouch held for a while) stays the predictor's.
+    """
+    if height.shape[-1] < 2:
+        return torch.zeros_like(height)
+    h = _gaussian_smooth(height.unsqueeze(-1), smooth_s * fps)
+    return _fast_part(h, fps, window_s).squeeze(-1)
 
 
 class NeighbourEncoder(nn.Sequential):
