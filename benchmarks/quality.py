@@ -78,7 +78,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="data/synth")
     parser.add_argument("--checkpoint", default=None, help="default: the shipped model")
-    parser.add_argument("--scale", nargs="*", type=int, default=[5, 10, 100])
+    parser.add_argument("--scale", nargs="+", type=int, default=[5, 10, 100], metavar="N",
+                        help="dancer counts of the scale rows (default 5 10 100)")
     parser.add_argument("--scale-tracks", type=int, default=3, help="test tracks used for the scale rows")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="benchmarks/results/quality.json")
