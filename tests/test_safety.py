@@ -283,6 +283,14 @@ def test_bvh_reader_on_cut_and_edited_files(bvh_text, cut, edits):
     check_bvh(" ".join(tokens))
 
 
+@pytest.mark.parametrize("edit", [("CHANNELS 6", "CHANNELS nan"), ("CHANNELS 6", "CHANNELS inf"),
+                                  ("CHANNELS 6", "CHANNELS 6.5"), ("OFFSET 0.000000", "OFFSET nan")])
+def test_bvh_non_finite_or_fractional_header_numbers(bvh_text, edit):
+    """Found by the fuzz test above: a CHANNELS count of nan or inf crashed int()."""
+    with pytest.raises(TroupeError, match="CHANNELS count|OFFSET"):
+        bvh_reader.parse_bvh(bvh_text.replace(*edit, 1), "x.bvh")
+
+
 @pytest.mark.parametrize("frames", ["0", "-5", "99999999999", "1e9", "nan"])
 def test_bvh_absurd_frame_counts(bvh_text, frames):
     text = bvh_text.replace("Frames: 20", f"Frames: {frames}")

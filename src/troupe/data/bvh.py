@@ -13,6 +13,7 @@ Dimension legend: ``t`` frames, ``j`` joints.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,8 +166,10 @@ def _number(text: str, line: int | None = None, *, what: str, source: str) -> fl
     try:
         value = float(text)
     except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
         where = f"{source}:{line}" if line else source
-        raise TroupeError(f"{where}: {what} must be a number, got {text!r}") from None
+        raise TroupeError(f"{where}: {what} must be a finite number, got {text!r}")
     return value
 
 
@@ -219,7 +222,10 @@ def _parse_hierarchy(tokens: list[tuple[str, int]], source: str):
             offsets[stack[-1]] = values
             i += 4
         elif key == "CHANNELS" and stack:
-            count = int(_number(*tokens[i + 1], what="CHANNELS count", source=source)) if i + 1 < len(tokens) else 0
+            count = _number(*tokens[i + 1], what="CHANNELS count", source=source) if i + 1 < len(tokens) else 0
+            if count != int(count):
+                raise fail(f"CHANNELS count must be a whole number, got {tokens[i + 1][0]!r}", i)
+            count = int(count)
             chans = [t for t, _ in tokens[i + 2:i + 2 + count]]
             if count < 0 or len(chans) != count or not all(_CHANNEL.match(c) for c in chans):
                 raise fail(f"bad CHANNELS {' '.join(chans)!r}; expected names like Xposition, Zrotation", i)
