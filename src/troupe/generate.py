@@ -16,6 +16,8 @@ How one track of any length becomes one continuous dance:
    batched pass per colour predicts root velocity and height, each dancer conditioned on
    the trajectories of its nearest neighbours among earlier colours. The number of
    sequential passes is the number of colours (at most the graph's degree + 1), whatever N.
+   With ``sway`` (the default) the fast part of the decoder's own root path and height is
+   added to the predicted velocity and height (``root_sway``, ``root_bounce``).
 5. Final collision passes push apart any two pelvises closer than ``min_distance``, then any
    two dancers whose capsule bodies intersect (the TIF test of troupe.metrics), smoothly in
    time; joints come from the skeleton's FK.
