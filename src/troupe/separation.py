@@ -64,6 +64,8 @@ def _dancers_near(xz: np.ndarray, moved: np.ndarray, margin: float) -> np.ndarra
 
 #: Frames (Gaussian sigma) over which the capsule pass smooths each push in time.
 BODY_PUSH_SIGMA = 4.0
+#: Frames a push reaches either side: scipy's Gaussian filter truncates its kernel at 4 sigma.
+BODY_PUSH_REACH = int(4.0 * BODY_PUSH_SIGMA + 0.5)
 
 
 def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
@@ -84,12 +86,10 @@ def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, 
         if len(hits) == 0:
             break
         f, i, j = hits.T
-        # a push reaches as far as the Gaussian filter's kernel (scipy truncates it at 4 sigma: 16 frames)
-        # either side: only those frames can change or collide anew, and only between a pushed dancer and
-        # those whose floor boxes come within 1.5 m of it there
+        # a push reaches BODY_PUSH_REACH frames either side: only those frames can change or collide
+        # anew, and only between a pushed dancer and those whose floor boxes come within 1.5 m of it there
         near = np.zeros(joints.shape[1], bool)
-        reach = int(4.0 * BODY_PUSH_SIGMA + 0.5)
-        for k in range(-reach, reach + 1):
+        for k in range(-BODY_PUSH_REACH, BODY_PUSH_REACH + 1):
             near[np.clip(f + k, 0, joints.shape[1] - 1)] = True
         frames = np.flatnonzero(near)
         who = _dancers_near(root[:, frames][..., [0, 2]], np.unique(np.concatenate((i, j))), margin=1.5)
