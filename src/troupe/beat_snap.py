@@ -48,10 +48,21 @@ def joint_speed_minima(joints: np.ndarray, fps: float) -> np.ndarray:
     build`` finds a mocap clip's beats with it too."""
     if len(joints) < 3:
         return np.zeros(0, dtype=np.int64)
-    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps  # (t - 1,) m/s
-    speed = gaussian_filter1d(speed, KINEMATIC_SMOOTH_S * fps, mode="nearest")
-    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    _, minima = _speed_minima(_mean_joint_speed(joints, fps), KINEMATIC_SMOOTH_S * fps, fps)
     return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
+
+
+def _mean_joint_speed(joints: np.ndarray, fps: float) -> np.ndarray:
+    """World joints (t, 24, 3), m -> mean joint speed (t - 1,) m/s, entry i between frames i and i + 1."""
+    return np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps
+
+
+def _speed_minima(speed: np.ndarray, sigma_frames: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """``speed`` smoothed by a Gaussian of ``sigma_frames`` and the indices of its local minima, at
+    least MIN_BEAT_GAP_S apart."""
+    speed = gaussian_filter1d(speed, sigma_frames, mode="nearest")
+    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    return speed, minima
 
 
 def kinematic_beat_times(joints: np.ndarray, fps: float, smooth_s: float = BAILANDO_SMOOTH_S) -> np.ndarray:
@@ -64,9 +75,7 @@ def kinematic_beat_times(joints: np.ndarray, fps: float, smooth_s: float = BAILA
     """
     if len(joints) < 4:
         return np.zeros(0)
-    speed = np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps  # (t - 1,) m/s
-    speed = gaussian_filter1d(speed.astype(np.float64), smooth_s * fps, mode="nearest")
-    k, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    speed, k = _speed_minima(_mean_joint_speed(joints, fps).astype(np.float64), smooth_s * fps, fps)
     k = k[(k > 0) & (k < len(speed) - 1)]
     before, at, after = speed[k - 1], speed[k], speed[k + 1]
     curve = before - 2.0 * at + after

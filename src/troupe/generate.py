@@ -328,8 +328,9 @@ class DanceGenerator:
                     model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]
                     if sway:  # the predictor's travel and height plus the fast part of the decoder's root
-                        v = v + root_sway(raw[..., root_slice][..., [0, 2]], self.cfg.fps)[None]
-                        h = h + root_bounce(raw[..., root_slice][..., 1], self.cfg.fps)[None]
+                        decoder_root = raw[..., root_slice]
+                        v = v + root_sway(decoder_root[..., [0, 2]], self.cfg.fps)[None]
+                        h = h + root_bounce(decoder_root[..., 1], self.cfg.fps)[None]
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
