@@ -170,3 +170,74 @@ def test_dropout_matches_nn_dropout_in_distribution():
     assert Dropout(0.0).train()(x) is x
     with pytest.raises(ValueError, match="dropout probability"):
         Dropout(1.0)
+
+
+def test_kinetic_stats_of_a_known_oscillation():
+    from troupe.model.losses import kinetic_stats
+
+    fps, t = 30, 301
+    time = torch.arange(t, dtype=torch.float64) / fps
+    amp, omega = 0.2, 2 * torch.pi * 1.5  # 20 cm at 1.5 Hz
+    joints = torch.zeros(t, 24, 3, dtype=torch.float64)
+    joints[:, 5, 0] = amp * torch.sin(omega * time)
+    joints[:, 7, 1] = amp * torch.sin(omega * time)
+    stats = kinetic_stats(joints, fps)
+    assert stats.shape == (24, 3)
+    # discrete differences of a well-sampled sine: within 2 % of the continuous values
+    rms_speed = amp * omega / 2 ** 0.5
+    mean_acc = amp * omega ** 2 * 2 / torch.pi / fps
+    assert stats[5, 0].item() == pytest.approx(rms_speed, rel=0.02)
+    assert stats[7, 1].item() == pytest.approx(rms_speed, rel=0.02)
+    assert stats[5, 2].item() == pytest.approx(mean_acc, rel=0.02)
+    assert stats[5, 1].item() < 1e-2 and stats[0].max().item() < 1e-2  # still axes and joints: ~sqrt(eps)
+
+
+def test_energy_term_ignores_timing_but_sees_damping():
+    """A late copy of the motion has the data's energy; a damped copy does not."""
+    from troupe.model.losses import kinetic_stats
+
+    fps, t = 30, 240
+    time = torch.arange(t) / fps
+    joints = torch.zeros(t, 24, 3)
+    joints[..., 0] = 0.15 * torch.sin(2 * torch.pi * 2.0 * time)[:, None]
+    late = torch.roll(joints, 7, dims=0)
+    damped = joints * 0.5
+    base = kinetic_stats(joints, fps)
+    assert (kinetic_stats(late, fps) - base).abs().max() < 0.02 * base.max()
+    assert (kinetic_stats(damped, fps) - base).abs()[:, 0].min() > 0.4 * base[:, 0].min()
+
+
+def test_energy_loss_term_is_opt_in_and_differentiable():
+    cfg = SMALL
+    model = PDVAE(cfg)
+    motion, music = _batch(cfg)
+    out = model(motion, music)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    assert "energy" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
+    loss_cfg = dataclasses.replace(TINY.loss, energy=1.0)
+    res = pdvae_loss(model, out, mask, loss_cfg, step=0)
+    assert res.terms["energy"].item() > 0
+    res.total.backward()
+    grads = [p.grad for p in model.decoder.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    # reconstruction equal to the target: no energy error
+    same = dataclasses.replace(out, recon=out.target)
+    assert pdvae_loss(model, same, mask, loss_cfg, step=0).terms["energy"].item() < 1e-5
+
+
+def test_global_energy_term_sees_a_predictor_that_travels_too_little():
+    cfg = SMALL
+    model = PDVAE(cfg)
+    motion, music = _batch(cfg)
+    out = model(motion, music)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    loss_cfg = dataclasses.replace(TINY.loss, global_energy=1.0)
+    fps = cfg.fps
+    v_true = (out.root_path[..., 1:, :] - out.root_path[..., :-1, :]) * fps
+    v_true = torch.cat((v_true, v_true[..., -1:, :]), dim=-2)
+    # the data's speeds in the opposite direction: a perfect score; at half the speed: not
+    mirrored = dataclasses.replace(out, root_velocity=-v_true, root_height=out.root_y)
+    halved = dataclasses.replace(out, root_velocity=0.5 * v_true, root_height=out.root_y)
+    assert pdvae_loss(model, mirrored, mask, loss_cfg, step=0).terms["global_energy"].item() < 1e-3
+    assert pdvae_loss(model, halved, mask, loss_cfg, step=0).terms["global_energy"].item() > 1e-3
+    assert "global_energy" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms

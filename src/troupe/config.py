@@ -78,7 +78,9 @@ class LossConfig:
     smooth-L1, as the paper's L_rec), ``prior_fb`` (the prior must also predict the
     deterministic frequency and offset; the posterior's are its detached target),
     ``kl_warmup_steps`` (linear KL annealing) and ``free_bits`` (nats per channel
-    below which the KL is not pushed down), both against posterior collapse.
+    below which the KL is not pushed down), both against posterior collapse, and ``energy``
+    (per-joint kinetic statistics matched over each window; 0 leaves the term out) and
+    ``global_energy`` (the same for the global predictor's root speeds).
     """
 
     rot: float = 1.0
@@ -95,6 +97,8 @@ class LossConfig:
     global_vel: float = 1.0
     kl_warmup_steps: int = 1000
     free_bits: float = 0.0
+    energy: float = 0.0
+    global_energy: float = 0.0
 
 
 @dataclass(frozen=True)

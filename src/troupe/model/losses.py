@@ -4,8 +4,16 @@
 
 L_rec is smooth-L1 over the normalised frame blocks (rotations, root, positions,
 velocities, contacts) plus forward-kinematics joint positions and velocities in metres.
+``energy`` (off by default) matches each joint's kinetic statistics over the window, whatever
+their timing: L1 between the reconstruction's and the data's RMS horizontal speed, RMS vertical
+speed (m/s) and mean acceleration magnitude (m/s^2, divided by fps), per joint. Frame-wise
+regression under uncertainty averages motion out, so a decoder trained on L_rec alone moves less
+than the data; this term puts the missing energy back without asking for the exact phase.
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
-P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor.
+P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
+``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
+and the data's RMS horizontal root speed and RMS vertical root speed over the window (m/s), so
+that a direction it cannot predict does not make it travel less.
 Padded dancer slots (mask False) never contribute.
 Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
 """
@@ -18,6 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from troupe.config import LossConfig
+from troupe.metrics.kinetic import HORIZONTAL, UP
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
@@ -40,6 +49,27 @@ def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     per = x.reshape(*x.shape[:2], -1).mean(-1)
     w = mask.to(per.dtype)
     return (per * w).sum() / w.sum().clamp_min(1.0)
+
+
+def _rms(squares: torch.Tensor, dim: int = -1, eps: float = 1e-6) -> torch.Tensor:
+    """Root of the mean of squared values over ``dim`` (frames); ``eps`` keeps the gradient finite at 0."""
+    return squares.mean(dim).add(eps).sqrt()
+
+
+def kinetic_stats(joints: torch.Tensor, fps: int, eps: float = 1e-6) -> torch.Tensor:
+    """Per-joint kinetic statistics of a window: joints (..., t, j, 3) metres -> (..., j, 3).
+
+    Last axis: RMS horizontal speed (m/s), RMS vertical speed (m/s), mean acceleration
+    magnitude divided by fps (m/s per frame), all over the t frames (t >= 3). The square roots
+    of the AIST++ kinetic features' energies, so errors are in speed units; ``eps`` keeps the
+    gradient of a still joint finite.
+    """
+    vel = (joints[..., 1:, :, :] - joints[..., :-1, :, :]) * fps
+    acc = (vel[..., 1:, :, :] - vel[..., :-1, :, :]) * fps
+    horizontal = _rms(vel[..., list(HORIZONTAL)].square().sum(-1), -2, eps)
+    vertical = _rms(vel[..., UP].square(), -2, eps)
+    expenditure = acc.square().sum(-1).add(eps).sqrt().mean(-2) / fps
+    return torch.stack((horizontal, vertical, expenditure), dim=-1)
 
 
 def _pair_terms(q: PhaseParams, mask: torch.Tensor) -> torch.Tensor:
@@ -72,6 +102,9 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     vel, vel_true = layout.velocity(joints), layout.velocity(joints_true)
     terms["fk_velocity"] = _masked_mean(
         F.smooth_l1_loss(vel, vel_true, reduction="none", beta=FK_BETA * layout.fps), mask) / layout.fps
+    if cfg.energy > 0:
+        terms["energy"] = _masked_mean(
+            (kinetic_stats(joints, layout.fps) - kinetic_stats(joints_true, layout.fps)).abs(), mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
     kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
@@ -96,11 +129,19 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     terms["global_trans"] = _masked_mean((path - out.root_path).abs().sum(-1)
                                          + (out.root_height - out.root_y).abs(), mask)
 
+    if cfg.global_energy > 0:
+        h_vel = (out.root_height[..., 1:] - out.root_height[..., :-1]) * fps  # (b, m, t - 1) m/s
+        h_true = (out.root_y[..., 1:] - out.root_y[..., :-1]) * fps
+        speeds = torch.stack((_rms(out.root_velocity.square().sum(-1)) - _rms(v_true.square().sum(-1)),
+                              _rms(h_vel.square()) - _rms(h_true.square())), dim=-1)
+        terms["global_energy"] = _masked_mean(speeds.abs(), mask)
+
     anneal = min(1.0, (step + 1) / cfg.kl_warmup_steps) if cfg.kl_warmup_steps > 0 else 1.0
     weights = {"rot": cfg.rot, "root": cfg.root, "positions": cfg.positions, "velocities": cfg.velocities,
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
-               "global_trans": cfg.global_trans, "global_vel": cfg.global_vel}
+               "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
+               "global_energy": cfg.global_energy}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
                                                         "fk_joints", "fk_velocity"))
