@@ -207,12 +207,14 @@ def test_energy_term_ignores_timing_but_sees_damping():
     assert (kinetic_stats(damped, fps) - base).abs()[:, 0].min() > 0.4 * base[:, 0].min()
 
 
+def _small_forward():
+    """A SMALL model, its forward pass on a random batch of 2 tracks x 3 dancers, and the mask."""
+    model = PDVAE(SMALL)
+    return model, model(*_batch(SMALL)), torch.ones(2, 3, dtype=torch.bool)
+
+
 def test_energy_loss_term_is_opt_in_and_differentiable():
-    cfg = SMALL
-    model = PDVAE(cfg)
-    motion, music = _batch(cfg)
-    out = model(motion, music)
-    mask = torch.ones(2, 3, dtype=torch.bool)
+    model, out, mask = _small_forward()
     assert "energy" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
     loss_cfg = dataclasses.replace(TINY.loss, energy=1.0)
     res = pdvae_loss(model, out, mask, loss_cfg, step=0)
@@ -226,13 +228,9 @@ def test_energy_loss_term_is_opt_in_and_differentiable():
 
 
 def test_global_energy_term_sees_a_predictor_that_travels_too_little():
-    cfg = SMALL
-    model = PDVAE(cfg)
-    motion, music = _batch(cfg)
-    out = model(motion, music)
-    mask = torch.ones(2, 3, dtype=torch.bool)
+    model, out, mask = _small_forward()
     loss_cfg = dataclasses.replace(TINY.loss, global_energy=1.0)
-    fps = cfg.fps
+    fps = SMALL.fps
     v_true = (out.root_path[..., 1:, :] - out.root_path[..., :-1, :]) * fps
     v_true = torch.cat((v_true, v_true[..., -1:, :]), dim=-2)
     # the data's speeds in the opposite direction: a perfect score; at half the speed: not
