@@ -239,3 +239,20 @@ def test_global_energy_term_sees_a_predictor_that_travels_too_little():
     assert pdvae_loss(model, mirrored, mask, loss_cfg, step=0).terms["global_energy"].item() < 1e-3
     assert pdvae_loss(model, halved, mask, loss_cfg, step=0).terms["global_energy"].item() > 1e-3
     assert "global_energy" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
+
+
+def test_prior_energy_term_decodes_a_prior_sample_and_trains_the_prior():
+    model = PDVAE(SMALL)
+    motion, music = _batch(SMALL)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    loss_cfg = dataclasses.replace(TINY.loss, prior_energy=1.0)
+    with pytest.raises(ValueError, match="decode_prior"):
+        pdvae_loss(model, model(motion, music), mask, loss_cfg, step=0)
+    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
+    assert out.prior_recon.shape == out.recon.shape
+    res = pdvae_loss(model, out, mask, loss_cfg, step=0)
+    assert res.terms["prior_energy"].item() > 0
+    model.zero_grad()
+    (res.terms["prior_energy"]).backward()
+    grads = [p.grad for p in model.prior.parameters() if p.grad is not None]
+    assert grads and any(g.abs().sum() > 0 for g in grads)

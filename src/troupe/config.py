@@ -80,7 +80,8 @@ class LossConfig:
     ``kl_warmup_steps`` (linear KL annealing) and ``free_bits`` (nats per channel
     below which the KL is not pushed down), both against posterior collapse, and ``energy``
     (per-joint kinetic statistics matched over each window; 0 leaves the term out) and
-    ``global_energy`` (the same for the global predictor's root speeds).
+    ``global_energy`` (the same for the global predictor's root speeds) and ``prior_energy`` (the
+    same for a decoding of a prior sample; costs a second decoder pass per step).
     """
 
     rot: float = 1.0
@@ -99,6 +100,7 @@ class LossConfig:
     free_bits: float = 0.0
     energy: float = 0.0
     global_energy: float = 0.0
+    prior_energy: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,8 @@ class PDVAEModule(L.LightningModule):
         self.start_mixture: dict | None = None  # fitted on the training data's start positions
 
     def training_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
+        out = self.model(batch["motion"], batch["music"], mask=batch["mask"],
+                         decode_prior=self.cfg.loss.prior_energy > 0)
         res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
         if not torch.isfinite(res.total):
             self.skipped_steps += 1
@@ -88,7 +89,8 @@ class PDVAEModule(L.LightningModule):
         return res.total
 
     def validation_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"], mask=batch["mask"])
+        out = self.model(batch["motion"], batch["music"], mask=batch["mask"],
+                         decode_prior=self.cfg.loss.prior_energy > 0)
         res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
         bs = batch["motion"].shape[0]
         # averaged over devices under DDP, so every process picks the same best.ckpt (a no-op on one device)
@@ -297,7 +299,7 @@ def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> 
     model = module.model.eval()
     kl, rec, err, n = 0.0, 0.0, 0.0, 0
     for batch in dm.val_dataloader():
-        out = model(batch["motion"], batch["music"], mask=batch["mask"])
+        out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=module.cfg.loss.prior_energy > 0)
         res = pdvae_loss(model, out, batch["mask"], module.cfg.loss, trainer.global_step)
         kl = kl + res.kl_per_channel
         rec += float(res.terms["rec"])

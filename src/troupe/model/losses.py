@@ -9,6 +9,9 @@ their timing: L1 between the reconstruction's and the data's RMS horizontal spee
 speed (m/s) and mean acceleration magnitude (m/s^2, divided by fps), per joint. Frame-wise
 regression under uncertainty averages motion out, so a decoder trained on L_rec alone moves less
 than the data; this term puts the missing energy back without asking for the exact phase.
+``prior_energy`` (off by default) asks the same of a decoding of a prior sample
+(``PDVAEOutput.prior_recon``): the statistics do not depend on timing, so a dance decoded from the
+music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
 P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
@@ -102,9 +105,15 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     vel, vel_true = layout.velocity(joints), layout.velocity(joints_true)
     terms["fk_velocity"] = _masked_mean(
         F.smooth_l1_loss(vel, vel_true, reduction="none", beta=FK_BETA * layout.fps), mask) / layout.fps
+    if cfg.energy > 0 or cfg.prior_energy > 0:
+        stats_true = kinetic_stats(joints_true, layout.fps)
     if cfg.energy > 0:
-        terms["energy"] = _masked_mean(
-            (kinetic_stats(joints, layout.fps) - kinetic_stats(joints_true, layout.fps)).abs(), mask)
+        terms["energy"] = _masked_mean((kinetic_stats(joints, layout.fps) - stats_true).abs(), mask)
+    if cfg.prior_energy > 0:
+        if out.prior_recon is None:
+            raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
+        joints_prior = layout.to_joints(model.motion_norm.denormalize(out.prior_recon))
+        terms["prior_energy"] = _masked_mean((kinetic_stats(joints_prior, layout.fps) - stats_true).abs(), mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
     kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
@@ -141,7 +150,7 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
                "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
-               "global_energy": cfg.global_energy}
+               "global_energy": cfg.global_energy, "prior_energy": cfg.prior_energy}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
                                                         "fk_joints", "fk_velocity"))

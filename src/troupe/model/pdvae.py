@@ -34,7 +34,9 @@ class PDVAEOutput:
     """``recon`` and ``target``: normalised canonical motion (b, m, t, motion_dim); phase params (b, m, d)
     for ``posterior`` and ``z``, (b, d) for ``prior``; the global predictor's ``root_velocity``
     (b, m, t, 2) m/s and ``root_height`` (b, m, t) m, and the true ``root_path`` relative to each
-    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t)."""
+    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t). ``prior_recon`` (b, m, t, motion_dim),
+    normalised: the decoding of one prior sample per dancer, as generation decodes (only with
+    ``forward(..., decode_prior=True)``, else None)."""
 
     recon: torch.Tensor
     target: torch.Tensor
@@ -45,6 +47,7 @@ class PDVAEOutput:
     root_height: torch.Tensor
     root_path: torch.Tensor
     root_y: torch.Tensor
+    prior_recon: torch.Tensor | None = None
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -82,8 +85,11 @@ class PDVAE(nn.Module):
         return periodic_curve(z, frames, quadrature=self.cfg.quadrature)
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
-                mask: torch.Tensor | None = None) -> PDVAEOutput:
+                mask: torch.Tensor | None = None, decode_prior: bool = False) -> PDVAEOutput:
         """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
+
+        ``decode_prior`` also decodes one reparameterised prior sample per dancer (a second
+        decoder pass; the ``prior_energy`` loss term reads it).
 
         ``mask`` (b, m) marks real dancers (all by default); padded slots are processed like
         the others (losses mask them out) but are never anyone's neighbour.
@@ -96,7 +102,12 @@ class PDVAE(nn.Module):
         posterior = self.encoder(target, emb)
         prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
-        recon = self.decoder(self.curve(z, t), self.decoder.music_kv(emb))
+        music_kv = self.decoder.music_kv(emb)
+        recon = self.decoder(self.curve(z, t), music_kv)
+        prior_recon = None
+        if decode_prior:
+            z_prior = prior.per_dancer(motion.shape[1]).sample(generator)
+            prior_recon = self.decoder(self.curve(z_prior, t), music_kv)
         # global motion from the true local motion (teacher forcing) and the true paths of the
         # neighbours a dancer would see at generation time
         root = motion[..., self.layout.slices["root_trans"]]
@@ -107,7 +118,7 @@ class PDVAE(nn.Module):
         velocity, height = self.global_motion(target, phase, nb, nb_ok, emb)
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
-                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon)
 
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
