@@ -28,14 +28,14 @@ import torch
 from torch.utils.data import DataLoader
 
 from troupe import __version__
-from troupe.config import TrainConfig
+from troupe.config import LossConfig, TrainConfig
 from troupe.csvlog import AppendingCSVLogger
 from troupe.data import gdance
 from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
-from troupe.model.losses import joint_error_m, pdvae_loss
-from troupe.model.pdvae import PDVAE, canonicalize
+from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
+from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +58,13 @@ def lr_factor(step: int, schedule: str, warmup: int, total: int, floor: float) -
     return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
+def batch_loss(model: PDVAE, batch: dict, loss_cfg: LossConfig, step: int) -> tuple[PDVAEOutput, LossResult]:
+    """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult); a prior
+    sample is decoded only when ``loss_cfg.prior_energy`` needs it."""
+    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=loss_cfg.prior_energy > 0)
+    return out, pdvae_loss(model, out, batch["mask"], loss_cfg, step)
+
+
 class PDVAEModule(L.LightningModule):
     """Lightning wrapper: the model knows nothing of files, logging or the command line."""
 
@@ -70,9 +77,7 @@ class PDVAEModule(L.LightningModule):
         self.start_mixture: dict | None = None  # fitted on the training data's start positions
 
     def training_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"], mask=batch["mask"],
-                         decode_prior=self.cfg.loss.prior_energy > 0)
-        res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
+        _, res = batch_loss(self.model, batch, self.cfg.loss, self.global_step)
         if not torch.isfinite(res.total):
             self.skipped_steps += 1
             self.log("train/skipped_steps", float(self.skipped_steps))
@@ -89,9 +94,7 @@ class PDVAEModule(L.LightningModule):
         return res.total
 
     def validation_step(self, batch, batch_idx):
-        out = self.model(batch["motion"], batch["music"], mask=batch["mask"],
-                         decode_prior=self.cfg.loss.prior_energy > 0)
-        res = pdvae_loss(self.model, out, batch["mask"], self.cfg.loss, self.global_step)
+        out, res = batch_loss(self.model, batch, self.cfg.loss, self.global_step)
         bs = batch["motion"].shape[0]
         # averaged over devices under DDP, so every process picks the same best.ckpt (a no-op on one device)
         log = functools.partial(self.log, batch_size=bs, sync_dist=True)
@@ -299,8 +302,7 @@ def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> 
     model = module.model.eval()
     kl, rec, err, n = 0.0, 0.0, 0.0, 0
     for batch in dm.val_dataloader():
-        out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=module.cfg.loss.prior_energy > 0)
-        res = pdvae_loss(model, out, batch["mask"], module.cfg.loss, trainer.global_step)
+        out, res = batch_loss(model, batch, module.cfg.loss, trainer.global_step)
         kl = kl + res.kl_per_channel
         rec += float(res.terms["rec"])
         err += float(joint_error_m(model, out, batch["mask"]))
