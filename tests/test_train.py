@@ -226,3 +226,23 @@ def test_cli_set_reaches_the_run_config_and_resume_refuses_to_change_the_loss(sm
     assert saved["loss"]["kl"] == 0.002 and saved["optim"]["warmup_steps"] == 1
     capsys.readouterr()
     assert main(args + ["--resume"]) == 2 and "only optim" in capsys.readouterr().err
+
+
+def test_train_only_updates_the_named_parts_and_refuses_unknown_ones(run, small_dataset, tmp_path):
+    """optim.train_only=prior: a fine-tuning that fits the prior to a fixed decoder changes the
+    prior's weights and nothing else."""
+    from troupe.config import override
+
+    cfg = override(FAST, ["optim.train_only=prior", "optim.max_steps=2", "optim.val_every=2",
+                          "loss.prior_energy=1.0"])
+    assert cfg.optim.train_only == ("prior",)
+    source, _, _ = load_checkpoint(run.last_checkpoint)
+    result = train(small_dataset, tmp_path / "ft", cfg, init=run.last_checkpoint, progress=False)
+    tuned, _, _ = load_checkpoint(result.last_checkpoint)
+    before, after = source.state_dict(), tuned.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("prior.") for k in moved), sorted(moved)[:5]
+    bad = override(FAST, ["optim.train_only=prior,decodr"])
+    with pytest.raises(TroupeError, match="no model part 'decodr'"):
+        train(small_dataset, tmp_path / "bad", bad, progress=False)
+    assert not (tmp_path / "bad").exists()

@@ -118,6 +118,9 @@ class OptimConfig:
 
     ``schedule`` ``"constant"`` keeps ``lr`` (the paper's); ``"cosine"`` warms up linearly over
     ``warmup_steps`` and then decays along a half cosine to ``min_lr_fraction * lr`` at ``max_steps``.
+    ``train_only`` names the parts of the model the optimizer updates (of
+    :data:`troupe.model.pdvae.PARTS`, e.g. ``("prior",)`` to fit the prior to a fixed decoder);
+    empty, the default, trains them all.
     """
 
     lr: float = 1e-4
@@ -131,6 +134,7 @@ class OptimConfig:
     schedule: str = "constant"
     warmup_steps: int = 0
     min_lr_fraction: float = 0.1
+    train_only: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
-from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize
+from troupe.model.pdvae import PARTS, PDVAE, PDVAEOutput, canonicalize
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +106,11 @@ class PDVAEModule(L.LightningModule):
 
     def configure_optimizers(self):
         o = self.cfg.optim
-        opt = torch.optim.Adam(self.model.parameters(), lr=o.lr, weight_decay=o.weight_decay)
+        params = self.model.parts_parameters(o.train_only)
+        chosen = {id(p) for p in params}
+        for p in self.model.parameters():  # frozen parts get no gradient (and cost no backward pass)
+            p.requires_grad_(id(p) in chosen)
+        opt = torch.optim.Adam(params, lr=o.lr, weight_decay=o.weight_decay)
         if o.schedule == "constant" and o.warmup_steps == 0:
             return opt
         factor = functools.partial(lr_factor, schedule=o.schedule, warmup=o.warmup_steps, total=o.max_steps,
@@ -233,6 +237,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     """
     out = Path(out)
     lr_factor(0, cfg.optim.schedule, cfg.optim.warmup_steps, cfg.optim.max_steps, cfg.optim.min_lr_fraction)
+    unknown = sorted(set(cfg.optim.train_only) - set(PARTS))
+    if unknown:
+        raise TroupeError(f"optim.train_only: no model part {', '.join(map(repr, unknown))}; "
+                          f"choose from {', '.join(PARTS)}")
     if init is not None and resume:
         raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
     primary = is_primary_process()

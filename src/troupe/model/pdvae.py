@@ -60,6 +60,10 @@ def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
     return out
 
 
+#: The model's trainable parts, by attribute name (``optim.train_only`` picks among them).
+PARTS: tuple[str, ...] = ("music", "encoder", "prior", "decoder", "global_motion")
+
+
 class PDVAE(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -74,6 +78,16 @@ class PDVAE(nn.Module):
         self.prior = Prior(cfg)
         self.decoder = Decoder(cfg)
         self.global_motion = GlobalMotionPredictor(cfg)
+
+    def parts_parameters(self, names: tuple[str, ...] = ()) -> list[nn.Parameter]:
+        """The parameters of the named parts (:data:`PARTS`; empty: every parameter). Unknown
+        names raise ValueError."""
+        unknown = sorted(set(names) - set(PARTS))
+        if unknown:
+            raise ValueError(f"no model part {', '.join(map(repr, unknown))}; the parts are {', '.join(PARTS)}")
+        if not names:
+            return list(self.parameters())
+        return [p for name in PARTS if name in names for p in getattr(self, name).parameters()]
 
     def embed_music(self, music: torch.Tensor) -> torch.Tensor:
         """Raw music features (b, t, f) -> embeddings (b, t, c)."""
