@@ -16,22 +16,34 @@ were never seen), every metric of ``troupe evaluate`` for:
   snapping adds is not counted as the model's.
 
 Then the model alone for 5, 10 and 100 dancers per track (the paper's Table 2 in spirit).
-Writes JSON and a markdown table. Usage:
+
+Then the floor, the model and both baselines again on a held-out synthetic set: every group of a
+second dataset made by ``troupe data synth`` with another seed (``--heldout-groups``,
+``--heldout-seed``; built in a temporary folder, never seen in training; the baselines still draw
+from the ``--data`` train split). The test split's 10 groups give 45 dancers and 10 group vectors
+for 72-channel features, so its covariances are rank-deficient and its Frechet distances are
+dominated by a few channels that hardly vary among those groups (the floor, the train split
+scored against it, is in the thousands); 40 groups (about 200 dancers) give distances that rank
+methods as their kinetics differ. Writes JSON and a markdown table. Usage:
 
     python benchmarks/quality.py --data data/synth [--checkpoint CKPT] [--scale 5 10 100]
-        [--scale-tracks 3] --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
+        [--scale-tracks 3] [--heldout-groups 40] [--heldout-seed 7]
+        --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
-from troupe.data import gdance
+from troupe.data import gdance, synthetic
 from troupe.evaluate import COLUMNS, Group, compare, set_features, single_torch_thread
 from troupe.generate import DanceGenerator
 
@@ -61,6 +73,41 @@ def model_groups(gen: DanceGenerator, test, dancers: int | None = None, seed: in
     return out, frames / (time.perf_counter() - t0)
 
 
+def heldout_set(data: str, groups: int, seed: int) -> list:
+    """Every group (all splits) of a fresh synthetic dataset of ``groups`` groups made with ``seed``,
+    which must differ from the seed that made ``data``."""
+    info = Path(data) / "synth_info.json"
+    if info.is_file() and json.loads(info.read_text()).get("seed") == seed:
+        raise SystemExit(f"--heldout-seed {seed} is the seed that made {data}; pick another")
+    with tempfile.TemporaryDirectory(prefix="troupe-heldout-") as tmp:
+        root = synthetic.write_dataset(Path(tmp) / "heldout", synthetic.SynthConfig(groups=groups, seed=seed),
+                                       progress=False)
+        return [seq for split in synthetic.SPLITS for seq in gdance.load_split(root, split, progress=False)]
+
+
+def method_rows(gen: DanceGenerator, train, test, seed: int, ablation: bool = True):
+    """The floor, the model (and, with ``ablation``, the model without beat snapping and sway) and
+    both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features)."""
+    with single_torch_thread():
+        ref = set_features([Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in test], scores=False,
+                           desc="reference", progress=False)
+        floor = [Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in train]
+    rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
+    dances, rate = model_groups(gen, test, seed=seed)
+    rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),
+                 "dancer_frames_per_s": rate})
+    if ablation:
+        dances, rate = model_groups(gen, test, seed=seed, beat_snap=False, sway=False)
+        rows.append({"method": "troupe, no beat snap, no sway",
+                     "metrics": compare(set_features(dances, progress=False), ref), "dancer_frames_per_s": rate})
+    for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
+        for snap in (False, True):
+            groups = baseline_groups(kind, train, test, seed, snap=snap)
+            rows.append({"method": label + (", beat-snapped" if snap else ""),
+                         "metrics": compare(set_features(groups, progress=False), ref)})
+    return rows, ref
+
+
 def markdown(rows: list[dict]) -> str:
     keys = [(k, h) for k, h, _ in COLUMNS]
     head = "| method | " + " | ".join(h for _, h in keys) + " |"
@@ -82,6 +129,9 @@ def main() -> None:
                         help="dancer counts of the scale rows (default 5 10 100)")
     parser.add_argument("--scale-tracks", type=int, default=3, help="test tracks used for the scale rows")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--heldout-groups", type=int, default=40,
+                        help="groups of the held-out synthetic set (default 40; 0 leaves that table out)")
+    parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
     parser.add_argument("--out", default="benchmarks/results/quality.json")
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
     args = parser.parse_args()
@@ -89,33 +139,26 @@ def main() -> None:
     train = gdance.load_split(args.data, "train", progress=False)
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
-    with single_torch_thread():
-        ref = set_features([Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in test], scores=False,
-                           desc="reference", progress=False)
-        floor = [Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in train]
-    rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
-    dances, rate = model_groups(gen, test, seed=args.seed)
-    rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),
-                 "dancer_frames_per_s": rate})
-    dances, rate = model_groups(gen, test, seed=args.seed, beat_snap=False, sway=False)
-    rows.append({"method": "troupe, no beat snap, no sway", "metrics": compare(set_features(dances, progress=False),
-                                                                                ref), "dancer_frames_per_s": rate})
-    for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
-        for snap in (False, True):
-            groups = baseline_groups(kind, train, test, args.seed, snap=snap)
-            rows.append({"method": label + (", beat-snapped" if snap else ""),
-                         "metrics": compare(set_features(groups, progress=False), ref)})
+    rows, ref = method_rows(gen, train, test, args.seed)
     scale_rows = []
     for n in args.scale:
         dances, rate = model_groups(gen, test[: args.scale_tracks], dancers=n, seed=args.seed)
         scale_rows.append({"method": f"troupe, {n} dancers", "dancers": n,
                            "metrics": compare(set_features(dances, progress=False), ref),
                            "dancer_frames_per_s": rate})
+    heldout_rows = []
+    if args.heldout_groups > 0:
+        heldout = heldout_set(args.data, args.heldout_groups, args.heldout_seed)
+        heldout_rows = method_rows(gen, train, heldout, args.seed, ablation=False)[0]
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data,
               "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train),
-              "rows": rows, "scale": scale_rows}
+              "rows": rows, "scale": scale_rows,
+              "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
     table = ("## Quality on the synthetic test split\n\n" + markdown(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))
+    if heldout_rows:
+        table += ("\n## Held-out synthetic set ({} groups, seed {}, all splits)\n\n".format(
+            args.heldout_groups, args.heldout_seed) + markdown(heldout_rows))
     bench.write_json(args.out, result)
     bench.write_text(args.markdown, table)
     print(table)
