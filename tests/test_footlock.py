@@ -7,7 +7,7 @@ from cli_helpers import run_cli
 from troupe import metrics as M
 from troupe import skeleton
 from troupe.data import music_synth
-from troupe.footlock import detect_contacts, foot_lock, lock_targets
+from troupe.footlock import HOLD_LEASH_M, detect_contacts, foot_lock, lock_targets
 from troupe.generate import DanceGenerator
 
 LEFT_LEG, RIGHT_LEG = [1, 4, 7, 10], [2, 5, 8, 11]
@@ -29,7 +29,7 @@ def test_locked_ankle_stays_put_and_nothing_else_changes():
     contact = np.zeros((2, 60, 2), bool)
     contact[:, 10:40, 0] = True
     before = skeleton.smpl_to_joints(poses, root)
-    new_poses, new_root = foot_lock(poses, root, contact)
+    new_poses, new_root = foot_lock(poses, root, contact, leash=None)
     after = skeleton.smpl_to_joints(new_poses, new_root)
     assert np.ptp(after[:, 10:40, 7], axis=1).max() < 1e-4  # held (it slid 0.35 m before)
     assert np.ptp(before[:, 10:40, 7], axis=1).max() > 0.3
@@ -43,6 +43,33 @@ def test_locked_ankle_stays_put_and_nothing_else_changes():
                                atol=1e-5)  # the foot keeps its world orientation
     untouched = np.r_[0:10 - 5, 40 + 5:60]  # outside the lock and its blend, the pose is bit for bit the same
     np.testing.assert_array_equal(new_poses[:, untouched], poses[:, untouched])
+
+
+def test_a_held_foot_stays_on_its_leash():
+    """The body carries a still pose 45 cm during a 30-frame contact: the held ankle never strays
+    more than the leash from its own path, so on release it has at most that to make up."""
+    t = 90
+    poses = np.zeros((1, t, 72), np.float32)
+    poses[..., 4 * 3] = poses[..., 5 * 3] = 0.3  # knees a little bent
+    root = np.zeros((1, t, 3), np.float32)
+    root[..., 1] = 0.9
+    root[..., 0] = np.linspace(0, 1.35, t)  # 0.455 m/s
+    contact = np.zeros((1, t, 2), bool)
+    contact[:, 30:60, 0] = True
+    before = skeleton.smpl_to_joints(poses, root)[0, :, 7]
+
+    def locked(leash):
+        p, r = foot_lock(poses, root, contact, leash=leash)
+        return skeleton.smpl_to_joints(p, r)[0, :, 7]
+
+    def top_speed(ankle):
+        return np.linalg.norm(np.diff(ankle, axis=0), axis=-1).max() * 30
+
+    free, held = locked(None), locked(HOLD_LEASH_M)
+    assert np.linalg.norm((free - before)[:, [0, 2]], axis=-1).max() > 0.2  # a plain hold is 22 cm off at the ends
+    assert np.linalg.norm((held - before)[:, [0, 2]], axis=-1).max() < HOLD_LEASH_M + 1e-3
+    assert np.ptp(held[30:60, 0]) < np.ptp(before[30:60, 0]) - 2 * HOLD_LEASH_M + 1e-3  # still held as far as it goes
+    assert top_speed(free) > 2.3 and top_speed(held) < 1.0
 
 
 def test_the_joints_foot_lock_returns_are_the_forward_kinematics_of_its_result():
@@ -79,7 +106,7 @@ def test_a_foot_out_of_reach_lowers_the_pelvis():
     contact = np.ones((1, 40, 2), bool)
     before = skeleton.smpl_to_joints(poses, root)
     held = before[0, :, 7].mean(0)  # where the left ankle is held: its mean over the contact
-    new_poses, new_root = foot_lock(poses, root, contact)
+    new_poses, new_root = foot_lock(poses, root, contact, leash=None)  # (the noisy pose jitters 10 cm)
     after = skeleton.smpl_to_joints(new_poses, new_root)
     assert (new_root[0, 20, 1] < root[0, 20, 1] - 0.05) and np.allclose(new_root[0, :2], root[0, :2], atol=1e-3)
     assert np.linalg.norm(after[0, :, 7] - held, axis=-1).max() < 0.02

@@ -5,7 +5,13 @@ translation (n, t, 3) metres, contacts (n, t, 2) booleans per leg (left, right).
 
 For each leg and each stretch of frames in contact, the ankle's world position is held at the
 stretch's mean; over :data:`BLEND_FRAMES` frames before and after, the held point is blended
-in and out with a smoothstep. Then, per frame:
+in and out with a smoothstep. The hold is on a leash: a held ankle stays within
+:data:`HOLD_LEASH_M` (horizontally) of where the generated motion put it, and slides with the
+body beyond that. Without the leash, a foot held while the body travels on must jump back to
+its own path when the contact ends, and between two contacts a few frames apart it jumps from
+one held point to the next: measured on the shipped model's dances, ankles peaked at 10.6 m/s
+(the data's at 3.7) and 2.2 % of frames moved faster than 2 m/s (the data: 0.8 %); with a 5 cm
+leash, 4.1 m/s and 1.4 %, for a little more skating (1.62 -> 1.78 cm/frame). Then, per frame:
 
 1. the pelvis is lowered where a held ankle is out of the leg's reach (the drop is spread
    over neighbouring frames), so the root height agrees with the planted feet;
@@ -32,6 +38,8 @@ LEGS: tuple[tuple[int, int, int, int], ...] = ((1, 4, 7, 10), (2, 5, 8, 11))
 BLEND_FRAMES = 4
 #: Shortest contact (frames) that is locked; shorter flickers are left alone.
 MIN_CONTACT_FRAMES = 2
+#: Farthest (m, horizontally) a held ankle is kept from its own generated position (module docstring).
+HOLD_LEASH_M = 0.05
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
@@ -114,6 +122,18 @@ def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRA
     return targets.astype(np.float32), weight.astype(np.float32)
 
 
+def leashed(offset: np.ndarray, leash: float | None) -> np.ndarray:
+    """``offset`` (..., 3) metres with its horizontal part shortened to at most ``leash`` (its
+    vertical part kept); None returns it unchanged."""
+    if leash is None:
+        return offset
+    horizontal = offset[..., [0, 2]]
+    norm = np.linalg.norm(horizontal, axis=-1, keepdims=True)
+    out = offset.copy()
+    out[..., [0, 2]] = horizontal * np.minimum(1.0, leash / np.maximum(norm, 1e-12))
+    return out
+
+
 def _rotation_between(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Smallest rotations (..., 3, 3) taking directions ``u`` to ``v`` (..., 3)."""
     u = u / u.norm(dim=-1, keepdim=True).clamp_min(1e-9)
@@ -189,12 +209,14 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 
 
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
-              blend: int = BLEND_FRAMES, with_joints: bool = False):
+              blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M):
     """Hold planted feet (module docstring).
 
     Args:
         smpl_poses: (n, t, 72) axis-angle; root_trans: (n, t, 3) metres.
         contact: per-leg contact (n, t, 2) bool (see :func:`leg_contacts`).
+        leash: metres; a held ankle is kept within this horizontal distance of its own position
+            (None: held exactly, however far the body travels).
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -216,7 +238,7 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
     if not weight.any():
         return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
-    target = ankles + weight[..., None] * (held - ankles)
+    target = ankles + weight[..., None] * leashed(held - ankles, leash)
     rest = skeleton.REST_OFFSETS
     reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
     drop = _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
