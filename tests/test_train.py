@@ -242,7 +242,13 @@ def test_train_only_updates_the_named_parts_and_refuses_unknown_ones(run, small_
     before, after = source.state_dict(), tuned.state_dict()
     moved = {k for k in before if not torch.equal(before[k], after[k])}
     assert moved and all(k.startswith("prior.") for k in moved), sorted(moved)[:5]
+    from troupe.model.pdvae import PARTS
+
+    assert {name.split(".")[0] for name, _ in tuned.named_parameters()} <= set(PARTS)  # no part left out
     bad = override(FAST, ["optim.train_only=prior,decodr"])
     with pytest.raises(TroupeError, match="no model part 'decodr'"):
         train(small_dataset, tmp_path / "bad", bad, progress=False)
     assert not (tmp_path / "bad").exists()
+    with pytest.raises(TroupeError, match="cannot change on --resume"):
+        train(small_dataset, tmp_path / "ft", override(cfg, ["optim.train_only=decoder"]), resume=True,
+              progress=False)

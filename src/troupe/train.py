@@ -35,7 +35,7 @@ from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
-from troupe.model.pdvae import PARTS, PDVAE, PDVAEOutput, canonicalize
+from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize, check_parts
 
 log = logging.getLogger(__name__)
 
@@ -237,10 +237,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     """
     out = Path(out)
     lr_factor(0, cfg.optim.schedule, cfg.optim.warmup_steps, cfg.optim.max_steps, cfg.optim.min_lr_fraction)
-    unknown = sorted(set(cfg.optim.train_only) - set(PARTS))
-    if unknown:
-        raise TroupeError(f"optim.train_only: no model part {', '.join(map(repr, unknown))}; "
-                          f"choose from {', '.join(PARTS)}")
+    try:
+        check_parts(cfg.optim.train_only)
+    except ValueError as exc:
+        raise TroupeError(f"optim.train_only: {exc}") from None
     if init is not None and resume:
         raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
     primary = is_primary_process()
@@ -249,6 +249,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     ckpt_path = _check_run_dir(out, resume, overwrite or not primary)
     if resume:
         saved = json.loads((out / "config.json").read_text())
+        if tuple(saved.get("optim", {}).get("train_only", ())) != cfg.optim.train_only:
+            raise TroupeError("optim.train_only cannot change on --resume (the optimizer state holds the run's "
+                              "own parameters); start a new run from its checkpoint with --init")
         cfg = TrainConfig.from_dict(saved).replace(optim=cfg.optim)  # the architecture is the run's own
     for name in ("lightning.pytorch", "lightning.fabric"):  # hardware banners and tips are noise here
         logging.getLogger(name).setLevel(logging.WARNING)

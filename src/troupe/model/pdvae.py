@@ -64,6 +64,13 @@ def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
 PARTS: tuple[str, ...] = ("music", "encoder", "prior", "decoder", "global_motion")
 
 
+def check_parts(names: tuple[str, ...]) -> None:
+    """Raise ValueError naming any of ``names`` that is not one of :data:`PARTS`."""
+    unknown = sorted(set(names) - set(PARTS))
+    if unknown:
+        raise ValueError(f"no model part {', '.join(map(repr, unknown))}; the parts are {', '.join(PARTS)}")
+
+
 class PDVAE(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -82,9 +89,7 @@ class PDVAE(nn.Module):
     def parts_parameters(self, names: tuple[str, ...] = ()) -> list[nn.Parameter]:
         """The parameters of the named parts (:data:`PARTS`; empty: every parameter). Unknown
         names raise ValueError."""
-        unknown = sorted(set(names) - set(PARTS))
-        if unknown:
-            raise ValueError(f"no model part {', '.join(map(repr, unknown))}; the parts are {', '.join(PARTS)}")
+        check_parts(names)
         if not names:
             return list(self.parameters())
         return [p for name in PARTS if name in names for p in getattr(self, name).parameters()]
