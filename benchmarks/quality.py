@@ -44,7 +44,7 @@ import numpy as np
 from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
 from troupe.data import gdance, synthetic
-from troupe.evaluate import COLUMNS, Group, compare, set_features, single_torch_thread
+from troupe.evaluate import COLUMNS, Group, compare, sequence_groups, set_features
 from troupe.generate import DanceGenerator
 
 
@@ -88,10 +88,8 @@ def heldout_set(data: str, groups: int, seed: int) -> list:
 def method_rows(gen: DanceGenerator, train, test, seed: int, ablation: bool = True):
     """The floor, the model (and, with ``ablation``, the model without beat snapping and sway) and
     both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features)."""
-    with single_torch_thread():
-        ref = set_features([Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in test], scores=False,
-                           desc="reference", progress=False)
-        floor = [Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in train]
+    ref = set_features(sequence_groups(test), scores=False, desc="reference", progress=False)
+    floor = sequence_groups(train)
     rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
     dances, rate = model_groups(gen, test, seed=seed)
     rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),

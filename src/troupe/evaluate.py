@@ -106,11 +106,15 @@ def single_torch_thread() -> Iterator[None]:
         torch.set_num_threads(old)
 
 
-def dataset_groups(root: Path, split: str, progress: bool = True) -> list[Group]:
-    """The groups of a dataset split, with their music beats (via :func:`troupe.data.gdance.load_split`)."""
-    seqs = gdance.load_split(root, split, min_frames=MIN_FRAMES, progress=progress)
+def sequence_groups(seqs) -> list[Group]:
+    """Loaded dataset sequences (:class:`troupe.data.gdance` sequences) as groups with their music beats."""
     with single_torch_thread():
         return [Group(s.name, s.joints(), s.fps, s.music.beat_frames) for s in seqs]
+
+
+def dataset_groups(root: Path, split: str, progress: bool = True) -> list[Group]:
+    """The groups of a dataset split, with their music beats (via :func:`troupe.data.gdance.load_split`)."""
+    return sequence_groups(gdance.load_split(root, split, min_frames=MIN_FRAMES, progress=progress))
 
 
 def _resolve_music(chor: Choreography, path: Path, reference: Path, notes: list[str]) -> Path | None:

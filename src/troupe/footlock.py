@@ -31,6 +31,7 @@ import torch
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from troupe import skeleton
+from troupe.metrics.foot import HORIZONTAL
 
 #: (hip, knee, ankle, toe) joint indices of the left and the right leg.
 LEGS: tuple[tuple[int, int, int, int], ...] = ((1, 4, 7, 10), (2, 5, 8, 11))
@@ -127,10 +128,10 @@ def leashed(offset: np.ndarray, leash: float | None) -> np.ndarray:
     vertical part kept); None returns it unchanged."""
     if leash is None:
         return offset
-    horizontal = offset[..., [0, 2]]
+    horizontal = offset[..., list(HORIZONTAL)]
     norm = np.linalg.norm(horizontal, axis=-1, keepdims=True)
     out = offset.copy()
-    out[..., [0, 2]] = horizontal * np.minimum(1.0, leash / np.maximum(norm, 1e-12))
+    out[..., list(HORIZONTAL)] = horizontal * np.minimum(1.0, leash / np.maximum(norm, 1e-12))
     return out
 
 
