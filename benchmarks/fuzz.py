@@ -37,7 +37,7 @@ from troupe.data.aistpp import read_aist_motion
 from troupe.errors import TroupeError
 from troupe.export.bvh import write_bvh
 from troupe.start_positions import load_start_file
-from troupe.train import load_checkpoint, shipped_checkpoint
+from troupe.checkpoint import load_checkpoint, shipped_checkpoint
 
 MAGICS = [b"", b"RIFF", b"RIFF\x24\x00\x00\x00WAVEfmt ", b"ID3\x03\x00", b"\xff\xfb", b"OggS", b"fLaC",
           b"\x80\x04", b"\x80\x02}q\x00", b"PK\x03\x04", b"HIERARCHY\nROOT "]

@@ -228,3 +228,15 @@ def test_a_big_dance_goes_through_scratch_files_with_the_same_result(monkeypatch
     a, b = Choreography.load(tmp_path / "disk.npz"), Choreography.load(tmp_path / "ram.npz")
     np.testing.assert_allclose(a.joints, b.joints, atol=1e-5)
     assert a.meta == b.meta and a.fps == b.fps
+
+
+def test_loading_the_shipped_model_does_not_import_lightning():
+    """troupe.checkpoint reads checkpoints without the training stack (Lightning costs seconds to import)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from troupe.generate import DanceGenerator; DanceGenerator.from_checkpoint(None); "
+            "print(any(m == 'lightning' or m.startswith('lightning.') for m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "False"

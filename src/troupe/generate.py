@@ -157,7 +157,7 @@ class DanceGenerator:
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None) -> "DanceGenerator":
         """Load ``path``, or the shipped model when None."""
-        from troupe.train import load_checkpoint, shipped_checkpoint
+        from troupe.checkpoint import load_checkpoint, shipped_checkpoint
 
         path = Path(path) if path else shipped_checkpoint()
         model, _, ckpt = load_checkpoint(path)

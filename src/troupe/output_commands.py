@@ -134,7 +134,7 @@ def _model_phase(root: Path, checkpoint: str, split: str):
     from troupe.data import gdance
     from troupe.model.pdvae import canonicalize
     from troupe.model.phase import phase_features
-    from troupe.train import load_checkpoint
+    from troupe.checkpoint import load_checkpoint
 
     model, cfg, _ = load_checkpoint(checkpoint)
     w = cfg.model.window
