@@ -8,6 +8,10 @@ were never seen), every metric of ``troupe evaluate`` for:
 - ``troupe`` -- the model, dancing to each test track with the test group's dancer count and
   start positions, as ``troupe generate`` runs it; and the same without beat snapping and root
   sway (``--no-beat-snap --no-sway``: the model's own timing and the global predictor's paths);
+- ``troupe, encoder posterior`` -- the model re-dancing each test group from the encoder's
+  posterior of that group's own dance (:meth:`DanceGenerator.encode`), everything else as
+  generated: a perfect prior's score, so the table says whether the prior or the decoder and
+  global motion predictor hold the model back;
 - ``random clips`` -- a random training group's dance (its dancers, repeated if too few), placed
   at the test group's start positions, with the test music;
 - ``retrieval`` -- the training group whose music features (mean and spread over time) are
@@ -73,6 +77,18 @@ def model_groups(gen: DanceGenerator, test, dancers: int | None = None, seed: in
     return out, frames / (time.perf_counter() - t0)
 
 
+def posterior_groups(gen: DanceGenerator, test, **options) -> list[Group]:
+    """Each test group re-danced from the encoder's posterior of its own dance (:meth:`DanceGenerator.encode`)
+    at its own start positions; ``options`` go to :meth:`DanceGenerator.generate`."""
+    out = []
+    for seq in test:
+        latents = gen.encode(seq.smpl_poses, seq.root_trans, seq.music)
+        dance = gen.generate(seq.music, dancers=seq.num_dancers, start=seq.root_trans[:, 0][:, [0, 2]],
+                             latents=latents, **options)
+        out.append(Group(seq.name, dance.joints, seq.fps, seq.music.beat_frames))
+    return out
+
+
 def heldout_set(data: str, groups: int, seed: int) -> list:
     """Every group (all splits) of a fresh synthetic dataset of ``groups`` groups made with ``seed``,
     which must differ from the seed that made ``data``."""
@@ -94,6 +110,8 @@ def method_rows(gen: DanceGenerator, train, test, seed: int, ablation: bool = Tr
     dances, rate = model_groups(gen, test, seed=seed)
     rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),
                  "dancer_frames_per_s": rate})
+    rows.append({"method": "troupe, encoder posterior (a perfect prior)",
+                 "metrics": compare(set_features(posterior_groups(gen, test), progress=False), ref)})
     if ablation:
         dances, rate = model_groups(gen, test, seed=seed, beat_snap=False, sway=False)
         rows.append({"method": "troupe, no beat snap, no sway",

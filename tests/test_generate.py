@@ -240,3 +240,50 @@ def test_loading_the_shipped_model_does_not_import_lightning():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "False"
+
+
+def test_encoded_latents_replace_the_prior(gen, song):
+    """generate(latents=encode(...)) decodes the given phase parameters: the noise seed no longer
+    matters, and latents that do not fit the music or the dancer count are refused."""
+    feats = audio.music_features(song, fps=gen.cfg.fps, duration=5.0)
+    dance = gen.generate(feats, dancers=2, seed=3, precision="fp32")
+    latents = gen.encode(dance.smpl_poses, dance.root_trans, feats)
+    assert len(latents) == len(window_starts(dance.num_frames, gen.cfg.window))
+    assert latents[0].amp.shape == (2, gen.cfg.phase_channels)
+    start = dance.root_trans[:, 0][:, [0, 2]]
+    a = gen.generate(feats, dancers=2, seed=0, start=start, latents=latents, precision="fp32")
+    b = gen.generate(feats, dancers=2, seed=1, start=start, latents=latents, precision="fp32")
+    np.testing.assert_allclose(a.joints, b.joints, atol=1e-5)
+    assert a.meta["latents"] == "given"
+    with pytest.raises(TroupeError, match="latents"):
+        gen.generate(feats, dancers=2, latents=latents[:-1])
+    with pytest.raises(TroupeError, match="latents"):
+        gen.generate(feats, dancers=3, latents=latents)
+    with pytest.raises(TroupeError, match="encode needs"):
+        gen.encode(dance.smpl_poses[:, :10], dance.root_trans[:, :10], feats)
+
+
+def test_the_shipped_model_redances_an_encoded_dance_closely(tmp_path, monkeypatch):
+    """Re-dancing a synthetic group from the shipped model's posterior keeps its body motion: the
+    joints relative to the pelvis stay much closer to the original than a prior sample's."""
+    from troupe.data import choreo_synth
+
+    monkeypatch.delenv("TROUPE_CHECKPOINT", raising=False)
+    gen = DanceGenerator.from_checkpoint()
+    track = music_synth.synthesize("latin", 6.0, seed=2)
+    music_synth.write_wav(track, tmp_path / "latin.wav")
+    feats = audio.music_features(tmp_path / "latin.wav", fps=gen.cfg.fps)
+    group = choreo_synth.dance_for_track(track, 3, seed=4)
+    frames = min(feats.num_frames, group.smpl_poses.shape[1])
+    poses, root = group.smpl_poses[:, :frames], group.root_trans[:, :frames]
+    truth = skeleton.smpl_to_joints(poses, root)
+    kw = dict(dancers=3, start=root[:, 0][:, [0, 2]], duration=frames / gen.cfg.fps, foot_lock=False,
+              beat_snap=False, precision="fp32")
+    redanced = gen.generate(feats, latents=gen.encode(poses, root, feats), **kw)
+    sampled = gen.generate(feats, seed=0, **kw)
+
+    def body_error(joints):
+        return float(np.linalg.norm((joints - joints[:, :, :1]) - (truth - truth[:, :, :1]), axis=-1).mean())
+
+    assert body_error(redanced.joints) < 0.08
+    assert body_error(redanced.joints) < 0.6 * body_error(sampled.joints)

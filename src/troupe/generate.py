@@ -42,7 +42,7 @@ from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
 from troupe.errors import TroupeError
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
-from troupe.model.pdvae import PDVAE
+from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -171,7 +171,7 @@ class DanceGenerator:
                  on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
-                 sway: bool = True) -> Choreography:
+                 sway: bool = True, latents: list[PhaseParams] | None = None) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -197,6 +197,9 @@ class DanceGenerator:
                 ``every="sections"``, on the music's section changes (builds the keyframes).
             max_dancers / max_seconds: limits that keep a typo from asking for a week of
                 compute (defaults in :mod:`troupe.constants`); raise them to go further.
+            latents: phase parameters to decode instead of prior samples, one (dancers, d) per
+                window (:meth:`encode` of a dance to this music gives them); ``seed`` then only
+                picks start positions that are not given.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -236,8 +239,14 @@ class DanceGenerator:
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
         meta.update(beat_snap=bool(beat_snap), sway=bool(sway))
+        if latents is not None:
+            want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
+            if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
+                raise TroupeError(f"latents must be {want} windows of ({dancers}, {self.cfg.phase_channels}) phase "
+                                  f"parameters for this music, got {len(latents)}")
+            meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway)
+                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents)
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
@@ -251,6 +260,38 @@ class DanceGenerator:
             spill.release(poses, joints, contacts)
         joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
         return Choreography(poses, root, joints, self.cfg.fps, meta)
+
+    @torch.no_grad()
+    def encode(self, smpl_poses: np.ndarray, root_trans: np.ndarray, music: audio.MusicFeatures) -> list[PhaseParams]:
+        """The encoder's posterior means of a group dance, one per generation window.
+
+        Passed to :meth:`generate` as ``latents`` with the same music, they re-dance it through
+        the decoder, the global motion predictor and every generation step, with the prior left
+        out: what the model would make of a perfect prior (``benchmarks/quality.py`` scores it).
+
+        Args:
+            smpl_poses: (n, t, 72) axis-angle radians; root_trans: (n, t, 3) metres; t >= the
+                model's window.
+            music: features of at least t frames at the model's frame rate.
+        Returns:
+            one :class:`PhaseParams` per window of :func:`window_starts` (t, window), fields (n, d),
+            spreads -inf (points).
+        """
+        model, w = self.model, self.cfg.window
+        poses = torch.as_tensor(np.asarray(smpl_poses, dtype=np.float32))
+        trans = torch.as_tensor(np.asarray(root_trans, dtype=np.float32))
+        t = poses.shape[1]
+        if t < w or music.num_frames < t or trans.shape[:2] != poses.shape[:2]:
+            raise TroupeError(f"encode needs at least {w} frames of motion and as many of music, "
+                              f"got motion {tuple(poses.shape[:2])}, root {tuple(trans.shape[:2])}, music {music.num_frames}")
+        feats = torch.from_numpy(np.ascontiguousarray(music.features, dtype=np.float32))
+        out = []
+        for s in window_starts(t, w):
+            target = model.motion_norm.normalize(canonicalize(model.layout.pack(poses[:, s:s + w], trans[:, s:s + w]),
+                                                              model.layout))
+            emb = model.embed_music(feats[None, s:s + w])
+            out.append(model.encoder(target[None], emb).sample(scale=0.0).index(0))
+        return out
 
     # ------------------------------------------------------------------ internals
     def _start_positions(self, n, seed, name, start) -> np.ndarray:
@@ -272,7 +313,8 @@ class DanceGenerator:
     @torch.no_grad()
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
-               bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True):
+               bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
+               latents: list[PhaseParams] | None = None):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -304,7 +346,7 @@ class DanceGenerator:
             prior, kv, emb = model.music_context(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
-            z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
+            z = latents[wi] if latents is not None else PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
                             offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
                             amp_log_std=prior.amp_log_std.expand(n, -1), shift_log_std=prior.shift_log_std.expand(n, -1))
             prev = (z, s)
