@@ -261,6 +261,8 @@ def test_encoded_latents_replace_the_prior(gen, song):
         gen.generate(feats, dancers=3, latents=latents)
     with pytest.raises(TroupeError, match="encode needs"):
         gen.encode(dance.smpl_poses[:, :10], dance.root_trans[:, :10], feats)
+    with pytest.raises(TroupeError, match="encode needs poses"):
+        gen.encode(dance.smpl_poses[..., :69], dance.root_trans, feats)
 
 
 def test_the_shipped_model_redances_an_encoded_dance_closely(tmp_path, monkeypatch):

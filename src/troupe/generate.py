@@ -243,7 +243,7 @@ class DanceGenerator:
             want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
             if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
                 raise TroupeError(f"latents must be {want} windows of ({dancers}, {self.cfg.phase_channels}) phase "
-                                  f"parameters for this music, got {len(latents)}")
+                                  f"parameters for this music and duration, got {len(latents)}")
             meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents)
@@ -265,7 +265,8 @@ class DanceGenerator:
     def encode(self, smpl_poses: np.ndarray, root_trans: np.ndarray, music: audio.MusicFeatures) -> list[PhaseParams]:
         """The encoder's posterior means of a group dance, one per generation window.
 
-        Passed to :meth:`generate` as ``latents`` with the same music, they re-dance it through
+        Passed to :meth:`generate` as ``latents`` with the same music (``duration`` = t / fps when
+        the music is longer than the dance), they re-dance it through
         the decoder, the global motion predictor and every generation step, with the prior left
         out: what the model would make of a perfect prior (``benchmarks/quality.py`` scores it).
 
@@ -280,8 +281,11 @@ class DanceGenerator:
         model, w = self.model, self.cfg.window
         poses = torch.as_tensor(np.asarray(smpl_poses, dtype=np.float32))
         trans = torch.as_tensor(np.asarray(root_trans, dtype=np.float32))
+        if poses.ndim != 3 or poses.shape[-1] != 3 * skeleton.NUM_JOINTS or trans.shape != poses.shape[:2] + (3,):
+            raise TroupeError(f"encode needs poses (n, t, {3 * skeleton.NUM_JOINTS}) and root (n, t, 3), "
+                              f"got {tuple(poses.shape)} and {tuple(trans.shape)}")
         t = poses.shape[1]
-        if t < w or music.num_frames < t or trans.shape[:2] != poses.shape[:2]:
+        if t < w or music.num_frames < t:
             raise TroupeError(f"encode needs at least {w} frames of motion and as many of music, "
                               f"got motion {tuple(poses.shape[:2])}, root {tuple(trans.shape[:2])}, music {music.num_frames}")
         feats = torch.from_numpy(np.ascontiguousarray(music.features, dtype=np.float32))
