@@ -5,7 +5,8 @@ How one track of any length becomes one continuous dance:
 1. The music is cut into overlapping windows of the model's length (hop half a window;
    the last window ends at the track's end). For each window the prior and the music
    keys/values run once, shared by every dancer.
-2. Each dancer draws its latent noise once, so it keeps its identity across windows.
+2. Each dancer draws its latent noise once, so it keeps its identity across windows (or
+   ``latents`` given by :meth:`DanceGenerator.encode` replace the prior's samples).
    Amplitude, frequency and offset follow each window's prior; the phase shift of a
    window is chosen so every phase channel continues the previous window's periodic
    curve at the middle of their overlap (the closed-form curve extended in time).
@@ -287,7 +288,7 @@ class DanceGenerator:
         t = poses.shape[1]
         if t < w or music.num_frames < t:
             raise TroupeError(f"encode needs at least {w} frames of motion and as many of music, "
-                              f"got motion {tuple(poses.shape[:2])}, root {tuple(trans.shape[:2])}, music {music.num_frames}")
+                              f"got {t} frames of motion and {music.num_frames} of music")
         feats = torch.from_numpy(np.ascontiguousarray(music.features, dtype=np.float32))
         out = []
         for s in window_starts(t, w):
@@ -350,9 +351,13 @@ class DanceGenerator:
             prior, kv, emb = model.music_context(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
-            z = latents[wi] if latents is not None else PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
-                            offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
-                            amp_log_std=prior.amp_log_std.expand(n, -1), shift_log_std=prior.shift_log_std.expand(n, -1))
+            if latents is not None:  # given phase parameters (encode) instead of prior samples
+                z = latents[wi]
+            else:
+                z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
+                                offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
+                                amp_log_std=prior.amp_log_std.expand(n, -1),
+                                shift_log_std=prior.shift_log_std.expand(n, -1))
             prev = (z, s)
             # positions at the window start are final (all earlier windows are blended in)
             start_xz = root_xz[:, s]
