@@ -228,6 +228,20 @@ def test_cli_set_reaches_the_run_config_and_resume_refuses_to_change_the_loss(sm
     assert main(args + ["--resume"]) == 2 and "only optim" in capsys.readouterr().err
 
 
+def test_cli_resume_keeps_the_runs_own_optimizer_settings(small_dataset, tmp_path):
+    """A bare --resume continues with the run's steps, learning rate and warm-up, not the preset's
+    defaults (which silently cut a 12000-step run to the tiny preset's 2000); given options still win."""
+    out = tmp_path / "run"
+    base = ["train", "--data", str(small_dataset), "--out", str(out), "--batch-size", "2", "--quiet"]
+    assert main(base + ["--max-steps", "2", "--val-every", "2", "--lr", "5e-4", "--set", "optim.warmup_steps=1"]) == 0
+    assert main(base + ["--resume"]) == 0
+    saved = json.loads((out / "config.json").read_text())["optim"]
+    assert (saved["max_steps"], saved["lr"], saved["warmup_steps"]) == (2, 5e-4, 1)
+    assert main(base + ["--resume", "--max-steps", "4"]) == 0
+    saved = json.loads((out / "config.json").read_text())["optim"]
+    assert (saved["max_steps"], saved["lr"]) == (4, 5e-4)
+
+
 def test_train_only_updates_the_named_parts_and_refuses_unknown_ones(run, small_dataset, tmp_path):
     """optim.train_only=prior: a fine-tuning that fits the prior to a fixed decoder changes the
     prior's weights and nothing else."""
