@@ -265,6 +265,24 @@ def test_encoded_latents_replace_the_prior(gen, song):
         gen.encode(dance.smpl_poses[..., :69], dance.root_trans, feats)
 
 
+def test_temperature_scales_the_spread_between_dancers(gen, song):
+    """temperature 0 decodes the prior's mean for everyone (the seed then only picks what the
+    formation does not fix), and a higher temperature spreads the dancers' poses further apart."""
+    kw = dict(dancers=4, duration=4.0, formation_name="line", precision="fp32", foot_lock=False, beat_snap=False)
+    cold = [gen.generate(song, seed=s, temperature=0.0, **kw) for s in (0, 1)]
+    np.testing.assert_allclose(cold[0].joints, cold[1].joints, atol=1e-5)
+    assert cold[0].meta["temperature"] == 0.0 and "temperature" not in gen.generate(song, **kw).meta
+
+    def spread(t):
+        poses = gen.generate(song, seed=2, temperature=t, **kw).smpl_poses[..., 3:]  # body, not facing
+        return float(np.abs(poses - poses.mean(axis=0)).mean())
+
+    assert spread(0.0) < 0.2 * spread(1.0) and spread(1.0) < spread(2.0)
+    for bad in (-0.5, 3.5, float("nan")):
+        with pytest.raises(TroupeError, match="--temperature"):
+            gen.generate(song, dancers=2, temperature=bad)
+
+
 def test_the_shipped_model_redances_an_encoded_dance_closely(tmp_path, monkeypatch):
     """Re-dancing a synthetic group from the shipped model's posterior keeps its body motion: the
     joints relative to the pelvis stay much closer to the original than a prior sample's."""

@@ -65,6 +65,8 @@ def _dancer_chunks(n: int, frames: int) -> list[slice]:
 
 #: Choices of ``--precision``.
 PRECISIONS = ("auto", "fp32", "bf16")
+#: The largest sampling temperature accepted (beyond it the phase shifts are noise).
+MAX_TEMPERATURE = 3.0
 
 
 def bf16_supported() -> bool:
@@ -172,7 +174,8 @@ class DanceGenerator:
                  on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
-                 sway: bool = True, latents: list[PhaseParams] | None = None) -> Choreography:
+                 sway: bool = True, latents: list[PhaseParams] | None = None,
+                 temperature: float = 1.0) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -201,6 +204,10 @@ class DanceGenerator:
             latents: phase parameters to decode instead of prior samples, one (dancers, d) per
                 window (:meth:`encode` of a dance to this music gives them); ``seed`` then only
                 picks start positions that are not given.
+            temperature: the spread of the prior's samples around its mean, as a multiple of the
+                prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
+                varied dancers). Scales the noise of the amplitudes and phase shifts, the
+                parameters the prior draws.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -208,6 +215,9 @@ class DanceGenerator:
         if duration is not None and not (np.isfinite(duration) and 0 < duration <= max_seconds):
             raise TroupeError(f"--duration must be between 0 and {max_seconds:g} s (raise the limit with "
                               f"--max-seconds), got {duration}")
+        if not (isinstance(temperature, (int, float, np.floating)) and np.isfinite(temperature)
+                and 0 <= temperature <= MAX_TEMPERATURE):
+            raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {temperature}")
         meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
         if isinstance(music, audio.MusicFeatures):
             feats = music
@@ -240,6 +250,8 @@ class DanceGenerator:
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
         meta.update(beat_snap=bool(beat_snap), sway=bool(sway))
+        if temperature != 1.0:
+            meta["temperature"] = float(temperature)
         if latents is not None:
             want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
             if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
@@ -247,7 +259,8 @@ class DanceGenerator:
                                   f"parameters for this music and duration, got {len(latents)}")
             meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents)
+                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents,
+                                            float(temperature))
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
@@ -319,7 +332,7 @@ class DanceGenerator:
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
                bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
-               latents: list[PhaseParams] | None = None):
+               latents: list[PhaseParams] | None = None, temperature: float = 1.0):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -330,8 +343,8 @@ class DanceGenerator:
         weights = blend_weights(starts, w)
         g = torch.Generator().manual_seed(int(seed))
         model_s, started = 0.0, time.perf_counter()
-        eps_a = torch.randn(n, self.cfg.phase_channels, generator=g)
-        eps_s = torch.randn(n, self.cfg.phase_channels, generator=g)
+        eps_a = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
+        eps_s = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
 
         spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
         rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)

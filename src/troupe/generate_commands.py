@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from troupe.cli import positive_int, seconds
+from troupe.cli import non_negative_float, positive_int, seconds
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
@@ -25,7 +25,7 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          max_dancers=args.max_dancers, max_seconds=args.max_seconds,
                          foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
                          every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
-                         sway=not args.no_sway)
+                         sway=not args.no_sway, temperature=args.temperature)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
     from troupe.beat_snap import MAX_SHIFT_S
-    from troupe.generate import DECODE_BATCH, PRECISIONS
+    from troupe.generate import DECODE_BATCH, MAX_TEMPERATURE, PRECISIONS
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
@@ -109,6 +109,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-sway", action="store_true",
                    help="root paths and heights from the global motion predictor alone (default: plus the fast "
                         "part of the decoder's own root motion, its steps, weight shifts and bounce)")
+    p.add_argument("--temperature", type=non_negative_float, default=1.0, metavar="T",
+                   help=f"spread of the dancers' sampled styles around the music's mean dance, as a multiple of "
+                        f"the model's own (default 1; 0: every dancer the mean dance; above 1, at most "
+                        f"{MAX_TEMPERATURE:g}: more varied)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where supported)")
