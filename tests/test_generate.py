@@ -62,6 +62,19 @@ def test_collision_resolution_separates_crossing_dancers():
     assert np.abs(fixed - paths).max() < 1.0  # moved aside, not teleported
 
 
+def test_collision_resolution_parts_dancers_on_one_spot_without_shoving():
+    """Two paths that meet and stay on one spot (a few cm apart, the separation's direction turning
+    every frame) are parted at a walking pace: pushing along the per-frame separation shoved them
+    back and forth at 4.5 m/s."""
+    tt = np.arange(450) / 30.0
+    a = np.stack((0.04 * np.sin(2 * np.pi * 1.1 * tt), 0.04 * np.cos(2 * np.pi * 0.8 * tt)), 1)
+    b = np.stack((np.maximum(1.5 - 0.5 * tt, 0.0) + 0.04 * np.sin(2 * np.pi * 0.9 * tt + 1.0),
+                  0.04 * np.sin(2 * np.pi * 1.3 * tt + 2.0)), 1)
+    fixed = resolve_collisions(np.stack([a, b]).astype(np.float32))
+    assert np.linalg.norm(fixed[0] - fixed[1], axis=-1).min() > 0.65
+    assert (np.linalg.norm(np.diff(fixed, axis=1), axis=-1) * 30).max() < 2.0  # m/s; the input's: 0.76
+
+
 @pytest.mark.parametrize("n", [1, 7, 64])
 def test_shapes_and_finite_values(gen, song, n):
     dance = gen.generate(song, dancers=n, seed=0, duration=3.0)

@@ -18,12 +18,24 @@ from troupe import skeleton, spill
 MIN_DISTANCE = 0.7
 
 
+#: Frames (Gaussian sigma) over which :func:`resolve_collisions` smooths each push in time, and over
+#: which it smooths the paths whose separation gives the push's direction. Two dancers whose
+#: predicted paths meet and then stay on one spot have a separation of a few centimetres whose
+#: direction turns from frame to frame; pushed along it and smoothed over 4 frames, they were
+#: shoved back and forth at up to 4.3 m/s (the data's roots: under 3 m/s) for seconds. Along the
+#: separation of the paths smoothed over a second, and with pushes spread over 12 frames, they
+#: step apart at up to 1.3 m/s.
+PATH_PUSH_SIGMA = 12.0
+PATH_DIRECTION_SIGMA = 30.0
+
+
 def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, iterations: int = 32) -> np.ndarray:
     """Push apart pelvises closer than ``min_distance`` (root paths (n, t, 2), m); returns new paths.
 
-    Each iteration finds close pairs per frame with a k-d tree, moves both dancers apart
-    along their separation, and smooths the corrections over time (sigma 4 frames) so
-    nobody jitters.
+    Each iteration finds close pairs per frame with a k-d tree, moves both dancers apart along
+    their separation in the paths smoothed over :data:`PATH_DIRECTION_SIGMA` frames (a direction
+    that does not turn from frame to frame when the two paths nearly coincide), and smooths the
+    corrections over time (:data:`PATH_PUSH_SIGMA` frames) so nobody jitters.
     """
     paths = root_xz.astype(np.float64).copy()
     n, t, _ = paths.shape
@@ -32,20 +44,22 @@ def resolve_collisions(root_xz: np.ndarray, min_distance: float = MIN_DISTANCE, 
     for _ in range(iterations):
         push = np.zeros_like(paths)
         hits = 0
+        steady = gaussian_filter1d(paths, sigma=PATH_DIRECTION_SIGMA, axis=1, mode="nearest")
         for f in range(t):
             pairs = cKDTree(paths[:, f]).query_pairs(min_distance, output_type="ndarray")
             if len(pairs) == 0:
                 continue
             hits += len(pairs)
-            d = paths[pairs[:, 1], f] - paths[pairs[:, 0], f]
-            dist = np.linalg.norm(d, axis=-1, keepdims=True)
-            unit = np.where(dist > 1e-6, d / np.maximum(dist, 1e-6), np.array([[1.0, 0.0]]))
+            dist = np.linalg.norm(paths[pairs[:, 1], f] - paths[pairs[:, 0], f], axis=-1, keepdims=True)
+            ds = steady[pairs[:, 1], f] - steady[pairs[:, 0], f]
+            dn = np.linalg.norm(ds, axis=-1, keepdims=True)
+            unit = np.where(dn > 1e-6, ds / np.maximum(dn, 1e-6), np.array([[1.0, 0.0]]))
             shove = 0.5 * (min_distance * 1.05 - dist) * unit
             np.add.at(push[:, f], pairs[:, 0], -shove)
             np.add.at(push[:, f], pairs[:, 1], shove)
         if hits == 0:
             break
-        paths += gaussian_filter1d(push, sigma=4.0, axis=1, mode="nearest") * 2.0
+        paths += gaussian_filter1d(push, sigma=PATH_PUSH_SIGMA, axis=1, mode="nearest") * 2.0
     return paths.astype(root_xz.dtype)
 
 
