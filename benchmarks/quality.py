@@ -24,13 +24,17 @@ Then the model alone for 5, 10 and 100 dancers per track (the paper's Table 2 in
 Then the floor, the model and both baselines again on a held-out synthetic set: every group of a
 second dataset made by ``troupe data synth`` with another seed (``--heldout-groups``,
 ``--heldout-seed``; built in a temporary folder, never seen in training; the baselines still draw
-from the ``--data`` train split). The test split's 10 groups give 45 dancers and 10 group vectors
+from the training set). The test split's 10 groups give 45 dancers and 10 group vectors
 for 72-channel features, so its covariances are rank-deficient and its Frechet distances are
 dominated by a few channels that hardly vary among those groups (the floor, the train split
 scored against it, is in the thousands); 40 groups (about 200 dancers) give distances that rank
-methods as their kinetics differ. Writes JSON and a markdown table. Usage:
+methods as their kinetics differ.
 
-    python benchmarks/quality.py --data data/synth [--checkpoint CKPT] [--scale 5 10 100]
+The training set, for the floor and both baselines, is the train split of ``--data`` plus those of
+``--extra-train`` (the datasets a fine-tuning added), so that the baselines draw from everything the
+model saw. Writes JSON and a markdown table. Usage:
+
+    python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--scale 5 10 100]
         [--scale-tracks 3] [--heldout-groups 40] [--heldout-seed 7]
         --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
@@ -89,12 +93,13 @@ def posterior_groups(gen: DanceGenerator, test, **options) -> list[Group]:
     return out
 
 
-def heldout_set(data: str, groups: int, seed: int) -> list:
+def heldout_set(data: str | list[str], groups: int, seed: int) -> list:
     """Every group (all splits) of a fresh synthetic dataset of ``groups`` groups made with ``seed``,
-    which must differ from the seed that made ``data``."""
-    info = Path(data) / "synth_info.json"
-    if info.is_file() and json.loads(info.read_text()).get("seed") == seed:
-        raise SystemExit(f"--heldout-seed {seed} is the seed that made {data}; pick another")
+    which must differ from the seed that made ``data`` (a folder or several)."""
+    for folder in [data] if isinstance(data, str) else data:
+        info = Path(folder) / "synth_info.json"
+        if info.is_file() and json.loads(info.read_text()).get("seed") == seed:
+            raise SystemExit(f"--heldout-seed {seed} is the seed that made {folder}; pick another")
     with tempfile.TemporaryDirectory(prefix="troupe-heldout-") as tmp:
         root = synthetic.write_dataset(Path(tmp) / "heldout", synthetic.SynthConfig(groups=groups, seed=seed),
                                        progress=False)
@@ -140,6 +145,10 @@ def markdown(rows: list[dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default="data/synth")
+    parser.add_argument("--extra-train", nargs="+", default=[], metavar="DIR",
+                        help="more datasets the model was trained on (e.g. a fine-tuning's): their train splits "
+                             "join the floor's and the baselines' training set, so the baselines draw from "
+                             "everything the model saw")
     parser.add_argument("--checkpoint", default=None, help="default: the shipped model")
     parser.add_argument("--scale", nargs="+", type=int, default=[5, 10, 100], metavar="N",
                         help="dancer counts of the scale rows (default 5 10 100)")
@@ -152,7 +161,7 @@ def main() -> None:
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
     args = parser.parse_args()
 
-    train = gdance.load_split(args.data, "train", progress=False)
+    train = [seq for folder in [args.data, *args.extra_train] for seq in gdance.load_split(folder, "train", progress=False)]
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     rows, ref = method_rows(gen, train, test, args.seed)
@@ -164,13 +173,15 @@ def main() -> None:
                            "dancer_frames_per_s": rate})
     heldout_rows = []
     if args.heldout_groups > 0:
-        heldout = heldout_set(args.data, args.heldout_groups, args.heldout_seed)
+        heldout = heldout_set([args.data, *args.extra_train], args.heldout_groups, args.heldout_seed)
         heldout_rows = method_rows(gen, train, heldout, args.seed, ablation=False)[0]
-    result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data,
+    result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
               "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train),
               "rows": rows, "scale": scale_rows,
               "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
-    table = ("## Quality on the synthetic test split\n\n" + markdown(rows)
+    source = " + ".join(f"{d} train" for d in [args.data, *args.extra_train])
+    table = (f"Training set of the floor and the baselines: {source} ({len(train)} groups).\n\n"
+             "## Quality on the synthetic test split\n\n" + markdown(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))
     if heldout_rows:
         table += ("\n## Held-out synthetic set ({} groups, seed {}, all splits)\n\n".format(
