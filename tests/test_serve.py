@@ -149,7 +149,7 @@ def test_api_generates_from_an_upload_and_serves_every_file(server, song_bytes):
 def test_api_follows_an_uploaded_keyframes_file(server):
     base, _ = server
     keys = {"keyframes": [{"time": 0, "positions": [[-1, 0], [1, 0]]}, {"time": 2, "positions": [[1, 0], [-1, 0]]}]}
-    status, job = request(f"{base}/api/jobs", {"builtin": "latin", "dancers": 2, "duration": 3},
+    status, job = request(f"{base}/api/jobs", {"builtin": "latin", "dancers": 2, "duration": 3, "temperature": 0},
                           {"keyframes": ("k.json", json.dumps(keys).encode())})
     assert status == 202, job
     job = wait_done(base, job["id"])
@@ -158,6 +158,8 @@ def test_api_follows_an_uploaded_keyframes_file(server):
 
     dance = np.load(io.BytesIO(request(f"{base}/api/jobs/{job['id']}/files/npz")[1]))
     np.testing.assert_allclose(dance["root_trans"][:, 60][:, [0, 2]], [[1, 0], [-1, 0]], atol=0.25)
+    body = dance["smpl_poses"][..., 36:]  # temperature 0 reached the generator: the arms and head of both dancers move alike
+    assert np.abs(body[0] - body[1]).mean() < 0.2 * np.abs(body[0] - body[0].mean(axis=0)).mean()
 
 
 BAD_REQUESTS = [
@@ -167,6 +169,8 @@ BAD_REQUESTS = [
     ("dancers not a number", {"builtin": "house", "dancers": "lots"}, None, 400, "whole number"),
     ("NaN seconds", {"builtin": "house", "duration": "nan"}, None, 400, "between 0 and 30"),
     ("unknown formation", {"builtin": "house", "formation": "../../etc"}, None, 400, "unknown formation"),
+    ("temperature too hot", {"builtin": "house", "temperature": "9"}, None, 400, "temperature must be between 0 and 3"),
+    ("temperature not a number", {"builtin": "house", "temperature": "warm"}, None, 400, "temperature must be a number"),
     ("not an audio extension", {}, {"music": ("evil.sh", b"rm -rf /")}, 400, "upload a wav"),
     ("path in the file name", {}, {"music": ("../../../../tmp/x.exe", b"MZ")}, 400, "upload a wav"),
     ("upload over the limit", {}, {"music": ("big.wav", bytes(3 * 2**20))}, 413, "larger than the limit"),

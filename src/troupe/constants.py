@@ -15,5 +15,9 @@ UP_AXIS = 1
 MAX_MUSIC_SECONDS = 1800.0  # 30 minutes of music
 MAX_DANCERS = 10_000
 
+#: The largest sampling temperature accepted (``troupe generate --temperature``); beyond it the
+#: sampled phase shifts are noise.
+MAX_TEMPERATURE = 3.0
+
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000

@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, beat_snap, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
-from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS
+from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
@@ -65,8 +65,6 @@ def _dancer_chunks(n: int, frames: int) -> list[slice]:
 
 #: Choices of ``--precision``.
 PRECISIONS = ("auto", "fp32", "bf16")
-#: The largest sampling temperature accepted (beyond it the phase shifts are noise).
-MAX_TEMPERATURE = 3.0
 
 
 def bf16_supported() -> bool:

@@ -11,7 +11,7 @@ Routes:
 - ``GET /``: the page (upload, settings, progress, viewer, downloads).
 - ``GET /api/config``: limits, styles and formations the page offers.
 - ``POST /api/jobs``: multipart form (``music`` file or ``builtin`` style, ``dancers``,
-  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``duration``) -> 202 ``{"id": ...}``; 400 /
+  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``temperature``, ``duration``) -> 202 ``{"id": ...}``; 400 /
   413 ``{"error": ...}`` for bad input; 503 when the queue is full.
 - ``GET /api/jobs/{id}``: state, stage, progress, error, file kinds.
 - ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
@@ -37,6 +37,7 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from starlette.datastructures import UploadFile
 
+from troupe.constants import MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.serve.jobs import Job, JobQueue, QueueFull
 
@@ -76,16 +77,18 @@ class BadRequest(Exception):
         self.status = status
 
 
-def _form_int(form, name: str, default: int, lo: int, hi: int) -> int:
+def _form_number(form, name: str, default, lo, hi, kind: type = float):
+    """The form field ``name`` as ``kind`` (int or float) in [lo, hi]; ``default`` when blank."""
     raw = str(form.get(name) or "").strip()
     if not raw:
         return default
     try:
-        value = int(raw)
+        value = kind(raw)
     except ValueError:
-        raise BadRequest(f"{name} must be a whole number, got {raw[:20]!r}") from None
-    if not lo <= value <= hi:
-        raise BadRequest(f"{name} must be between {lo} and {hi}, got {value}")
+        raise BadRequest(f"{name} must be {'a whole number' if kind is int else 'a number'}, got {raw[:20]!r}") from None
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise BadRequest(f"{name} must be between {lo:g} and {hi:g}, got {raw[:20]}" if kind is float
+                         else f"{name} must be between {lo} and {hi}, got {value}")
     return value
 
 
@@ -184,8 +187,9 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
             formation = str(form.get("formation") or "").strip() or None
             if formation is not None and formation not in FORMATIONS:
                 raise BadRequest(f"unknown formation {formation[:20]!r}; choose from {', '.join(FORMATIONS)}")
-            params = {"dancers": _form_int(form, "dancers", 8, 1, settings.max_dancers),
-                      "seed": _form_int(form, "seed", 0, 0, 2**31 - 1),
+            params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int),
+                      "seed": _form_number(form, "seed", 0, 0, 2**31 - 1, int),
+                      "temperature": _form_number(form, "temperature", 1.0, 0.0, MAX_TEMPERATURE),
                       "duration": _form_seconds(form, "duration", settings.max_seconds),
                       "formation": formation, "builtin": builtin or None}
             job = jobs.new_job(params)

@@ -37,6 +37,7 @@ def run_job(job: Job, gen, settings) -> None:
     keys = load_keyframes(folder / p["keyframes"], p["dancers"]) if p.get("keyframes") else None
     try:
         dance = gen.generate(music, dancers=p["dancers"], seed=p["seed"], duration=p["duration"],
+                             temperature=p.get("temperature", 1.0),
                              formation_name=p.get("formation"), start=start, keyframes=keys,
                              max_dancers=settings.max_dancers,
                              max_seconds=settings.max_seconds,
