@@ -161,7 +161,8 @@ def main() -> None:
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
     args = parser.parse_args()
 
-    train = [seq for folder in [args.data, *args.extra_train] for seq in gdance.load_split(folder, "train", progress=False)]
+    train_dirs = [args.data, *args.extra_train]
+    train = [seq for folder in train_dirs for seq in gdance.load_split(folder, "train", progress=False)]
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     rows, ref = method_rows(gen, train, test, args.seed)
@@ -173,13 +174,13 @@ def main() -> None:
                            "dancer_frames_per_s": rate})
     heldout_rows = []
     if args.heldout_groups > 0:
-        heldout = heldout_set([args.data, *args.extra_train], args.heldout_groups, args.heldout_seed)
+        heldout = heldout_set(train_dirs, args.heldout_groups, args.heldout_seed)
         heldout_rows = method_rows(gen, train, heldout, args.seed, ablation=False)[0]
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
               "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train),
               "rows": rows, "scale": scale_rows,
               "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
-    source = " + ".join(f"{d} train" for d in [args.data, *args.extra_train])
+    source = " + ".join(f"{d} train" for d in train_dirs)
     table = (f"Training set of the floor and the baselines: {source} ({len(train)} groups).\n\n"
              "## Quality on the synthetic test split\n\n" + markdown(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))

@@ -216,6 +216,18 @@ def _check_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
     return None
 
 
+def load_run_config(out: str | Path) -> TrainConfig | None:
+    """The saved configuration of the run in folder ``out`` (its config.json), or None if it has none.
+    Raises TroupeError when the file is not a troupe run configuration."""
+    path = Path(out) / "config.json"
+    if not path.is_file():
+        return None
+    try:
+        return TrainConfig.from_dict(json.loads(path.read_text()))
+    except (ValueError, TypeError, KeyError) as e:
+        raise TroupeError(f"cannot resume: {path} is not a troupe run configuration ({e})") from None
+
+
 @dataclass
 class TrainResult:
     run_dir: Path
@@ -246,11 +258,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     # process per extra device (and on every node), and those find the folder already made
     ckpt_path = _check_run_dir(out, resume, overwrite or not primary)
     if resume:
-        saved = json.loads((out / "config.json").read_text())
-        if tuple(saved.get("optim", {}).get("train_only", ())) != cfg.optim.train_only:
+        saved = load_run_config(out)
+        if saved is None:
+            raise TroupeError(f"nothing to resume: {out / 'config.json'} does not exist")
+        if tuple(saved.optim.train_only) != tuple(cfg.optim.train_only):
             raise TroupeError("optim.train_only cannot change on --resume (the optimizer state holds the run's "
                               "own parameters); start a new run from its checkpoint with --init")
-        cfg = TrainConfig.from_dict(saved).replace(optim=cfg.optim)  # the architecture is the run's own
+        cfg = saved.replace(optim=cfg.optim)  # the architecture is the run's own
     for name in ("lightning.pytorch", "lightning.fabric"):  # hardware banners and tips are noise here
         logging.getLogger(name).setLevel(logging.WARNING)
     L.seed_everything(cfg.seed, workers=True, verbose=False)

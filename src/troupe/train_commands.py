@@ -12,30 +12,12 @@ def _devices(text: str) -> str | int:
     return text if text == "auto" or "," in text else positive_int(text)
 
 
-def _resumed_config(out: str):
-    """The saved configuration of the run in ``out`` (None if it has none: train() then says there is
-    nothing to resume)."""
-    import json
-    from pathlib import Path
-
-    from troupe.config import TrainConfig
-    from troupe.errors import TroupeError
-
-    path = Path(out) / "config.json"
-    if not path.is_file():
-        return None
-    try:
-        return TrainConfig.from_dict(json.loads(path.read_text()))
-    except (ValueError, TypeError, KeyError) as e:
-        raise TroupeError(f"cannot resume: {path} is not a troupe run configuration ({e})") from None
-
-
 def cmd_train(args: argparse.Namespace) -> None:
     from troupe.config import override, preset
     from troupe.errors import TroupeError
-    from troupe.train import is_primary_process, train
+    from troupe.train import is_primary_process, load_run_config, train
 
-    cfg = _resumed_config(args.out) if args.resume else None
+    cfg = load_run_config(args.out) if args.resume else None
     cfg = cfg or preset(args.preset)  # a resumed run keeps its own settings (steps, lr, ...) unless given
     optim = {k: v for k, v in (("max_steps", args.max_steps), ("batch_size", args.batch_size), ("lr", args.lr),
                                 ("val_every", args.val_every), ("num_workers", args.workers),
