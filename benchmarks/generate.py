@@ -27,7 +27,7 @@ import sys
 
 from troupe import __version__, bench
 from troupe.config import preset
-from troupe.generate import bf16_supported
+from troupe.precision import bf16_supported
 
 CHILD = r"""
 import json, resource, sys, time

@@ -96,7 +96,7 @@ def flops_per_window(c: ModelConfig) -> float:
 
 def flop_account(c: ModelConfig, dancers: int, frames: int) -> dict:
     """FLOPs of one generation of ``dancers`` over ``frames``: per window of music, and per dancer-frame."""
-    from troupe.generate import window_starts
+    from troupe.generation_windows import window_starts
 
     windows = len(window_starts(max(frames, c.window), c.window))
     per_window, per_df = flops_per_window(c), flops_per_dancer_frame(c)
@@ -159,7 +159,8 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
     the GFLOP/s reached there, against the measured matmul peak of the precision it ran in.
     """
     from troupe.audio import MusicFeatures
-    from troupe.generate import DanceGenerator, bf16_supported, resolve_precision
+    from troupe.generate import DanceGenerator
+    from troupe.precision import bf16_supported, resolve_precision
 
     gen = DanceGenerator(model) if model is not None else DanceGenerator.from_checkpoint(checkpoint)
     cfg = gen.cfg

@@ -41,10 +41,12 @@ from troupe import __version__, audio, beat_snap, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
 from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
+from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
+from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
 
@@ -61,81 +63,6 @@ CHUNK_DANCER_FRAMES = 16 * 1800
 def _dancer_chunks(n: int, frames: int) -> list[slice]:
     step = max(1, CHUNK_DANCER_FRAMES // max(frames, 1))
     return [slice(i, min(n, i + step)) for i in range(0, n, step)]
-
-
-#: Choices of ``--precision``.
-PRECISIONS = ("auto", "fp32", "bf16")
-
-
-def bf16_supported() -> bool:
-    """Whether this CPU runs bfloat16 matrix products natively (AVX512-BF16 or AMX, via oneDNN)."""
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
-
-
-def resolve_precision(precision: str) -> str:
-    """"fp32" or "bf16" for a ``--precision`` choice; "auto" is bf16 where :func:`bf16_supported`."""
-    if precision not in PRECISIONS:
-        raise TroupeError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    if precision == "auto":
-        return "bf16" if bf16_supported() else "fp32"
-    return precision
-
-
-def window_starts(total: int, window: int) -> list[int]:
-    """Window start frames: hop half a window, the last window ends at ``total`` (total >= window)."""
-    hop = max(1, window // 2)
-    starts = list(range(0, total - window + 1, hop))
-    if starts[-1] != total - window:
-        starts.append(total - window)
-    return starts
-
-
-def blend_weights(starts: list[int], window: int) -> list[np.ndarray]:
-    """Per-window frame weights (window,) that cross-fade linearly and sum to 1 on every frame.
-
-    Each window ramps up over its overlap with the previous one and down over its overlap
-    with the next; the ramps are then normalised by their per-frame sum (the last window
-    may overlap two others).
-    """
-    raw = []
-    for i, s in enumerate(starts):
-        w = np.ones(window)
-        if i > 0:
-            overlap = starts[i - 1] + window - s
-            w[:overlap] = np.minimum(w[:overlap], (np.arange(overlap) + 0.5) / overlap)
-        if i + 1 < len(starts):
-            overlap = s + window - starts[i + 1]
-            w[window - overlap:] = np.minimum(w[window - overlap:], 1 - (np.arange(overlap) + 0.5) / overlap)
-        raw.append(w)
-    total = np.zeros(starts[-1] + window)
-    for s, w in zip(starts, raw):
-        total[s:s + window] += w
-    return [(w / total[s:s + window]).astype(np.float32) for s, w in zip(starts, raw)]
-
-
-def colour_graph(pos: np.ndarray, k: int) -> np.ndarray:
-    """Greedy colouring (largest degree first) of the symmetric k-NN graph of points (n, 2) -> (n,) ints."""
-    n = len(pos)
-    if n == 1:
-        return np.zeros(1, dtype=np.int64)
-    kk = min(k, n - 1)
-    _, idx = cKDTree(pos).query(pos, kk + 1)
-    nbrs = [set() for _ in range(n)]
-    for i, row in enumerate(np.atleast_2d(idx)):
-        for j in row[1:]:
-            nbrs[i].add(int(j))
-            nbrs[int(j)].add(i)
-    colour = np.full(n, -1, dtype=np.int64)
-    for i in sorted(range(n), key=lambda v: -len(nbrs[v])):
-        used = {colour[j] for j in nbrs[i]}
-        c = 0
-        while c in used:
-            c += 1
-        colour[i] = c
-    return colour
 
 
 class DanceGenerator:
@@ -194,7 +121,7 @@ class DanceGenerator:
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
-                the CPU has native bfloat16 (:func:`resolve_precision`).
+                the CPU has native bfloat16 (:func:`troupe.precision.resolve_precision`).
             formations / every: named formations in turn, changing every ``every`` seconds or, with
                 ``every="sections"``, on the music's section changes (builds the keyframes).
             max_dancers / max_seconds: limits that keep a typo from asking for a week of

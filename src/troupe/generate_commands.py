@@ -82,7 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
     from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
     from troupe.beat_snap import MAX_SHIFT_S
-    from troupe.generate import DECODE_BATCH, PRECISIONS
+    from troupe.generate import DECODE_BATCH
+    from troupe.precision import PRECISIONS
     from troupe.start_positions import FORMATIONS
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
