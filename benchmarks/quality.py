@@ -30,12 +30,18 @@ dominated by a few channels that hardly vary among those groups (the floor, the 
 scored against it, is in the thousands); 40 groups (about 200 dancers) give distances that rank
 methods as their kinetics differ.
 
+Every method that samples (the model, its ablation and both baselines) is scored with ``--seeds``
+sampling seeds (default 5, from ``--seed``): the tables give the mean and standard deviation over
+them, the JSON every seed's figures, and a line under each table counts in how many seeds the
+model beats each baseline on FID_k, GMR and BAS (seed by seed), since on a 10-group split one
+seed's ranking can turn on noise. The floor and the posterior re-dance do not sample.
+
 The training set, for the floor and both baselines, is the train split of ``--data`` plus those of
 ``--extra-train`` (the datasets a fine-tuning added), so that the baselines draw from everything the
 model saw. Writes JSON and a markdown table. Usage:
 
-    python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--scale 5 10 100]
-        [--scale-tracks 3] [--heldout-groups 40] [--heldout-seed 7]
+    python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--seed 0] [--seeds 5]
+        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 40] [--heldout-seed 7]
         --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
 
@@ -52,7 +58,7 @@ import numpy as np
 from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
 from troupe.data import gdance, synthetic
-from troupe.evaluate import COLUMNS, Group, compare, sequence_groups, set_features
+from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
 from troupe.generate import DanceGenerator
 
 
@@ -106,38 +112,78 @@ def heldout_set(data: str | list[str], groups: int, seed: int) -> list:
         return [seq for split in synthetic.SPLITS for seq in gdance.load_split(root, split, progress=False)]
 
 
-def method_rows(gen: DanceGenerator, train, test, seed: int, ablation: bool = True):
+def seeded_row(method: str, make, ref, seeds: list[int]) -> dict:
+    """A method scored once per sampling seed: ``make(seed)`` -> (groups, dancer-frames/s or None).
+    The row's ``metrics`` are the means over the seeds; ``sd`` their standard deviations and
+    ``per_seed`` every seed's figures."""
+    per, rates = [], []
+    for seed in seeds:
+        groups, rate = make(seed)
+        per.append(compare(set_features(groups, progress=False), ref))
+        if rate is not None:
+            rates.append(rate)
+    summary = seed_summary(per)
+    row = {"method": method, "metrics": summary["mean"], "sd": summary["sd"], "seeds": list(seeds), "per_seed": per}
+    if rates:
+        row["dancer_frames_per_s"] = float(np.mean(rates))
+    return row
+
+
+def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bool = True):
     """The floor, the model (and, with ``ablation``, the model without beat snapping and sway) and
-    both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features)."""
+    both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features).
+    Every method that samples (all but the floor and the posterior re-dance) is scored once per
+    seed of ``seeds``; the model's row counts in how many seeds it beats each baseline."""
     ref = set_features(sequence_groups(test), scores=False, desc="reference", progress=False)
     floor = sequence_groups(train)
     rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
-    dances, rate = model_groups(gen, test, seed=seed)
-    rows.append({"method": "troupe (shipped model)", "metrics": compare(set_features(dances, progress=False), ref),
-                 "dancer_frames_per_s": rate})
+    model = seeded_row("troupe (shipped model)", lambda s: model_groups(gen, test, seed=s), ref, seeds)
+    rows.append(model)
     rows.append({"method": "troupe, encoder posterior (a perfect prior)",
                  "metrics": compare(set_features(posterior_groups(gen, test), progress=False), ref)})
     if ablation:
-        dances, rate = model_groups(gen, test, seed=seed, beat_snap=False, sway=False)
-        rows.append({"method": "troupe, no beat snap, no sway",
-                     "metrics": compare(set_features(dances, progress=False), ref), "dancer_frames_per_s": rate})
+        rows.append(seeded_row("troupe, no beat snap, no sway",
+                               lambda s: model_groups(gen, test, seed=s, beat_snap=False, sway=False), ref, seeds))
+    model["beats"] = {}
     for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
         for snap in (False, True):
-            groups = baseline_groups(kind, train, test, seed, snap=snap)
-            rows.append({"method": label + (", beat-snapped" if snap else ""),
-                         "metrics": compare(set_features(groups, progress=False), ref)})
+            name = label + (", beat-snapped" if snap else "")
+            row = seeded_row(name, lambda s: (baseline_groups(kind, train, test, s, snap=snap), None), ref, seeds)
+            model["beats"][name] = seed_wins(model["per_seed"], row["per_seed"])
+            rows.append(row)
     return rows, ref
 
 
+def wins_line(rows: list[dict], keys=("fid_k", "gmr", "bas")) -> str:
+    """A sentence on how often the model row beats each baseline, seed by seed."""
+    model = next(r for r in rows if "beats" in r)
+    n = len(model["seeds"])
+    heads = {k: h for k, h, _ in COLUMNS}
+    parts = [f"{name}: " + ", ".join(f"{heads[k]} {wins[k]}" for k in keys) for name, wins in model["beats"].items()]
+    return f"Seeds (of {n}) in which the model beats each baseline: " + "; ".join(parts) + ".\n"
+
+
+def _number(v: float) -> str:
+    return f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}"
+
+
 def markdown(rows: list[dict]) -> str:
+    """The rows as a markdown table; a sampled method's cells are its mean ± standard deviation over
+    seeds (the mean alone where the seeds agree)."""
     keys = [(k, h) for k, h, _ in COLUMNS]
     head = "| method | " + " | ".join(h for _, h in keys) + " |"
     lines = [head, "|" + "---|" * (len(keys) + 1)]
     for row in rows:
         cells = []
         for k, _ in keys:
-            v = row["metrics"].get(k)
-            cells.append("-" if v is None or not np.isfinite(v) else f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}")
+            v, sd = row["metrics"].get(k), row.get("sd", {}).get(k)
+            if v is None or not np.isfinite(v):
+                cells.append("-")
+                continue
+            cell = _number(v)
+            if sd is not None and np.isfinite(sd) and sd > 0:  # 0: the seed changed nothing
+                cell += f" ± {sd:.0f}" if sd >= 10 else f" ± {sd:.2g}"
+            cells.append(cell)
         lines.append(f"| {row['method']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -153,7 +199,9 @@ def main() -> None:
     parser.add_argument("--scale", nargs="+", type=int, default=[5, 10, 100], metavar="N",
                         help="dancer counts of the scale rows (default 5 10 100)")
     parser.add_argument("--scale-tracks", type=int, default=3, help="test tracks used for the scale rows")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="first sampling seed (default 0)")
+    parser.add_argument("--seeds", type=int, default=5,
+                        help="sampling seeds per method: --seed, --seed + 1, ... (default 5); the scale rows use --seed")
     parser.add_argument("--heldout-groups", type=int, default=40,
                         help="groups of the held-out synthetic set (default 40; 0 leaves that table out)")
     parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
@@ -165,7 +213,10 @@ def main() -> None:
     train = [seq for folder in train_dirs for seq in gdance.load_split(folder, "train", progress=False)]
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
-    rows, ref = method_rows(gen, train, test, args.seed)
+    if args.seeds < 1:
+        raise SystemExit("--seeds must be at least 1")
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    rows, ref = method_rows(gen, train, test, seeds)
     scale_rows = []
     for n in args.scale:
         dances, rate = model_groups(gen, test[: args.scale_tracks], dancers=n, seed=args.seed)
@@ -175,18 +226,19 @@ def main() -> None:
     heldout_rows = []
     if args.heldout_groups > 0:
         heldout = heldout_set(train_dirs, args.heldout_groups, args.heldout_seed)
-        heldout_rows = method_rows(gen, train, heldout, args.seed, ablation=False)[0]
+        heldout_rows = method_rows(gen, train, heldout, seeds, ablation=False)[0]
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
-              "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train),
+              "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train), "seeds": seeds,
               "rows": rows, "scale": scale_rows,
               "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
     source = " + ".join(f"{d} train" for d in train_dirs)
     table = (f"Training set of the floor and the baselines: {source} ({len(train)} groups).\n\n"
-             "## Quality on the synthetic test split\n\n" + markdown(rows)
+             f"Sampled methods: mean ± standard deviation over seeds {seeds[0]}-{seeds[-1]}.\n\n"
+             "## Quality on the synthetic test split\n\n" + markdown(rows) + "\n" + wins_line(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))
     if heldout_rows:
         table += ("\n## Held-out synthetic set ({} groups, seed {}, all splits)\n\n".format(
-            args.heldout_groups, args.heldout_seed) + markdown(heldout_rows))
+            args.heldout_groups, args.heldout_seed) + markdown(heldout_rows) + "\n" + wins_line(heldout_rows))
     bench.write_json(args.out, result)
     bench.write_text(args.markdown, table)
     print(table)

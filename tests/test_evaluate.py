@@ -7,7 +7,7 @@ import pytest
 
 from troupe.choreography import Choreography, file_sha256
 from troupe.data import gdance
-from troupe.evaluate import COLUMNS, evaluate, format_table
+from troupe.evaluate import COLUMNS, evaluate, format_table, seed_summary, seed_wins
 
 from cli_helpers import assert_one_line_error as _one_line_error
 from cli_helpers import run_cli as _run
@@ -97,3 +97,20 @@ def test_user_errors_are_one_line(small_dataset, tmp_path, capsys):
         code, _, err = _run(argv + ["--quiet"], capsys)
         assert code == 2, argv
         _one_line_error(err)
+
+
+def test_seed_summary_and_wins():
+    seeds = [{"fid_k": 40.0, "bas": 0.5, "div_k": 9.0}, {"fid_k": 44.0, "bas": 0.3, "div_k": float("nan")},
+             {"fid_k": 48.0, "bas": 0.4, "div_k": 11.0}]
+    s = seed_summary(seeds)
+    assert s["mean"]["fid_k"] == pytest.approx(44.0) and s["sd"]["fid_k"] == pytest.approx(4.0)
+    assert s["mean"]["div_k"] == pytest.approx(10.0)  # the undefined seed is left out
+    assert seed_summary(seeds[:1])["sd"]["bas"] == 0.0
+    # lower FID_k and higher BAS win; Div_k has no direction (closest to the data's), so it is not counted
+    assert seed_wins(seeds, [{"fid_k": 45.0, "bas": 0.4, "div_k": 1.0}]) == {"fid_k": 2, "bas": 1}
+    rivals = [{"fid_k": 50.0, "bas": 0.2}, {"fid_k": 44.0, "bas": 0.2}, {"fid_k": 30.0, "bas": 0.9}]
+    assert seed_wins(seeds, rivals) == {"fid_k": 1, "bas": 2}  # a tie is no win
+    with pytest.raises(ValueError):
+        seed_wins(seeds, rivals[:2])
+    with pytest.raises(ValueError):
+        seed_summary([])

@@ -226,6 +226,38 @@ def compare(generated: SetFeatures, reference: SetFeatures) -> dict[str, float]:
     return out
 
 
+def seed_summary(per_seed: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """One method's metrics over several sampling seeds -> ``{"mean": {...}, "sd": {...}}``.
+
+    ``sd`` is the sample standard deviation (ddof 1; 0 for one seed); seeds where a metric is
+    undefined (NaN) are left out of its figures.
+    """
+    if not per_seed:
+        raise ValueError("seed_summary needs the metrics of at least one seed")
+    out: dict[str, dict[str, float]] = {"mean": {}, "sd": {}}
+    for key in per_seed[0]:
+        x = np.asarray([m[key] for m in per_seed], dtype=np.float64)
+        x = x[np.isfinite(x)]
+        out["mean"][key] = float(x.mean()) if len(x) else float("nan")
+        out["sd"][key] = float(x.std(ddof=1)) if len(x) > 1 else 0.0 if len(x) else float("nan")
+    return out
+
+
+def seed_wins(per_seed: list[dict[str, float]], other: list[dict[str, float]]) -> dict[str, int]:
+    """For every metric of :data:`COLUMNS` with a direction ("low" or "high" is better): in how
+    many seeds a method beats another, seed by seed (``other`` of the same length, or of length
+    1 for a method that does not depend on the seed). A tie or an undefined value is no win."""
+    if len(other) not in (1, len(per_seed)):
+        raise ValueError(f"need 1 or {len(per_seed)} seeds of the other method, got {len(other)}")
+    rival = other * len(per_seed) if len(other) == 1 else other
+    wins = {}
+    for key, _, better in COLUMNS:
+        if better in ("low", "high") and key in per_seed[0]:
+            sign = 1.0 if better == "low" else -1.0
+            wins[key] = sum(int(sign * (a[key] - b[key]) < 0) for a, b in zip(per_seed, rival))
+    return wins
+
+
 # ----------------------------------------------------------------------------- the command
 def evaluate(generated: str | Path, reference: str | Path, split: str = "test", generated_split: str = "test",
              floor: bool = True, published_bug: bool = False, progress: bool = True) -> Evaluation:
