@@ -6,7 +6,7 @@ import torch
 from troupe.config import ModelConfig, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
-from troupe.model.losses import pdvae_loss
+from troupe.model.losses import floor_relative, pdvae_loss
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
 
@@ -256,3 +256,27 @@ def test_prior_energy_term_decodes_a_prior_sample_and_trains_the_prior():
     (res.terms["prior_energy"]).backward()
     grads = [p.grad for p in model.prior.parameters() if p.grad is not None]
     assert grads and any(g.abs().sum() > 0 for g in grads)
+
+
+def test_local_prior_energy_ignores_travel_but_not_body_motion():
+    model = PDVAE(SMALL)
+    motion, music = _batch(SMALL)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
+    layout, t = model.layout, SMALL.window
+    raw = model.motion_norm.denormalize(out.target)
+    travelling = raw.clone()  # the data's body motion, walked forward at 1 m/s
+    travelling[..., layout.slices["root_trans"].start] += torch.arange(t) / SMALL.fps
+    stiff = raw.clone()  # the data's travel, with the body held in its first pose
+    stiff[..., layout.slices["rot6d"]] = raw[..., :1, layout.slices["rot6d"]]
+
+    def term(recon_raw, local):
+        cfg = dataclasses.replace(TINY.loss, prior_energy=1.0, prior_energy_local=local)
+        o = dataclasses.replace(out, prior_recon=model.motion_norm.normalize(recon_raw))
+        return pdvae_loss(model, o, mask, cfg, step=0).terms["prior_energy"].item()
+
+    assert term(travelling, True) < 1e-4 < 0.01 < term(travelling, False)
+    assert term(stiff, True) > 0.01
+    joints = layout.to_joints(travelling)
+    rel = floor_relative(joints)
+    assert torch.equal(rel[..., 1], joints[..., 1]) and rel[..., 0, [0, 2]].abs().max() == 0

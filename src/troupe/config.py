@@ -81,7 +81,9 @@ class LossConfig:
     below which the KL is not pushed down), both against posterior collapse, and ``energy``
     (per-joint kinetic statistics matched over each window; 0 leaves the term out) and
     ``global_energy`` (the same for the global predictor's root speeds) and ``prior_energy`` (the
-    same for a decoding of a prior sample; costs a second decoder pass per step).
+    same for a decoding of a prior sample; costs a second decoder pass per step), with
+    ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
+    every frame (heights stay absolute), so that matching it cannot be done by travelling.
     """
 
     rot: float = 1.0
@@ -101,6 +103,7 @@ class LossConfig:
     energy: float = 0.0
     global_energy: float = 0.0
     prior_energy: float = 0.0
+    prior_energy_local: bool = False
 
 
 @dataclass(frozen=True)

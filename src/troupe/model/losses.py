@@ -12,6 +12,9 @@ than the data; this term puts the missing energy back without asking for the exa
 ``prior_energy`` (off by default) asks the same of a decoding of a prior sample
 (``PDVAEOutput.prior_recon``): the statistics do not depend on timing, so a dance decoded from the
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
+With ``prior_energy_local`` both sides' floor positions are taken relative to the pelvis's in each
+frame (:func:`floor_relative`): a decoding can then only match the data by moving its body, not by
+travelling, which the global motion predictor and the root sway already take care of.
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
 P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
@@ -75,6 +78,14 @@ def kinetic_stats(joints: torch.Tensor, fps: int, eps: float = 1e-6) -> torch.Te
     return torch.stack((horizontal, vertical, expenditure), dim=-1)
 
 
+def floor_relative(joints: torch.Tensor) -> torch.Tensor:
+    """Joints (..., t, j, 3) m with each frame's floor coordinates taken relative to the pelvis's
+    (joint 0); heights are left as they are."""
+    out = joints.clone()
+    out[..., list(HORIZONTAL)] = joints[..., list(HORIZONTAL)] - joints[..., :1, list(HORIZONTAL)]
+    return out
+
+
 def _pair_terms(q: PhaseParams, mask: torch.Tensor) -> torch.Tensor:
     """Group consistency over all ordered pairs of real dancers -> scalar (mean over pairs)."""
     qm = q.index((slice(None), slice(None), None))  # (b, m, 1, d)
@@ -113,7 +124,12 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
         if out.prior_recon is None:
             raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
         joints_prior = layout.to_joints(model.motion_norm.denormalize(out.prior_recon))
-        terms["prior_energy"] = _masked_mean((kinetic_stats(joints_prior, layout.fps) - stats_true).abs(), mask)
+        stats_prior_true = stats_true
+        if cfg.prior_energy_local:
+            joints_prior = floor_relative(joints_prior)
+            stats_prior_true = kinetic_stats(floor_relative(joints_true), layout.fps)
+        terms["prior_energy"] = _masked_mean((kinetic_stats(joints_prior, layout.fps) - stats_prior_true).abs(),
+                                             mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
     kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
