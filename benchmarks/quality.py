@@ -181,7 +181,7 @@ def markdown(rows: list[dict]) -> str:
                 cells.append("-")
                 continue
             cell = _number(v)
-            if sd is not None and np.isfinite(sd) and sd > 0:  # 0: the seed changed nothing
+            if sd is not None and np.isfinite(sd) and sd > 1e-9 * max(1.0, abs(v)):  # else the seeds agree
                 cell += f" ± {sd:.0f}" if sd >= 10 else f" ± {sd:.2g}"
             cells.append(cell)
         lines.append(f"| {row['method']} | " + " | ".join(cells) + " |")
