@@ -214,7 +214,7 @@ def main() -> None:
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     if args.seeds < 1:
-        raise SystemExit("--seeds must be at least 1")
+        parser.error("--seeds must be at least 1")
     seeds = list(range(args.seed, args.seed + args.seeds))
     rows, ref = method_rows(gen, train, test, seeds)
     scale_rows = []
