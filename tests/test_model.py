@@ -6,7 +6,7 @@ import torch
 from troupe.config import ModelConfig, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
-from troupe.model.losses import floor_relative, pdvae_loss
+from troupe.model.losses import energy_error, floor_relative, pdvae_loss
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
 
@@ -280,3 +280,23 @@ def test_local_prior_energy_ignores_travel_but_not_body_motion():
     joints = layout.to_joints(travelling)
     rel = floor_relative(joints)
     assert torch.equal(rel[..., 1], joints[..., 1]) and rel[..., 0, [0, 2]].abs().max() == 0
+
+
+def test_relative_energy_error_weighs_slow_and_fast_joints_alike():
+    true = torch.tensor([[2.0, 0.2, 0.8], [0.6, 0.1, 0.3]])  # (joints, stats) m/s: a fast and a slow joint
+    low = 0.6 * true
+    rel, ab = energy_error(low, true, relative=True), energy_error(low, true)
+    # absolute: the slow joint's deficit hardly counts; relative: about as much as the fast one's
+    assert ab[1].sum() < 0.4 * ab[0].sum()
+    assert rel[1].sum() > 0.7 * rel[0].sum()
+    assert energy_error(true, true, relative=True).abs().max() == 0
+    # a log ratio: too much and too little by the same factor are about equally wrong (the floor aside)
+    fast = true[:1]
+    assert energy_error(2 * fast, fast, True).mean().item() == pytest.approx(
+        energy_error(fast / 2, fast, True).mean().item(), rel=0.1)
+    model, out, mask = _small_forward()
+    cfg = dataclasses.replace(TINY.loss, energy=1.0, energy_relative=True)
+    res = pdvae_loss(model, out, mask, cfg, step=0)
+    res.total.backward()
+    assert res.terms["energy"].item() > 0
+    assert pdvae_loss(model, dataclasses.replace(out, recon=out.target), mask, cfg, step=0).terms["energy"].item() < 1e-5

@@ -83,7 +83,8 @@ class LossConfig:
     ``global_energy`` (the same for the global predictor's root speeds) and ``prior_energy`` (the
     same for a decoding of a prior sample; costs a second decoder pass per step), with
     ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
-    every frame (heights stay absolute), so that matching it cannot be done by travelling.
+    every frame (heights stay absolute), so that matching it cannot be done by travelling;
+    ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones.
     """
 
     rot: float = 1.0
@@ -104,6 +105,7 @@ class LossConfig:
     global_energy: float = 0.0
     prior_energy: float = 0.0
     prior_energy_local: bool = False
+    energy_relative: bool = False
 
 
 @dataclass(frozen=True)

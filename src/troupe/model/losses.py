@@ -9,6 +9,8 @@ their timing: L1 between the reconstruction's and the data's RMS horizontal spee
 speed (m/s) and mean acceleration magnitude (m/s^2, divided by fps), per joint. Frame-wise
 regression under uncertainty averages motion out, so a decoder trained on L_rec alone moves less
 than the data; this term puts the missing energy back without asking for the exact phase.
+With ``energy_relative`` the error is the log ratio of the statistics (:func:`energy_error`), so slow
+joints and directions (knees and feet moving vertically) count as much as fast ones.
 ``prior_energy`` (off by default) asks the same of a decoding of a prior sample
 (``PDVAEOutput.prior_recon``): the statistics do not depend on timing, so a dance decoded from the
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
@@ -39,6 +41,9 @@ from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
 
 #: smooth-L1 transition (metres) for the FK joint terms; errors above 5 cm are penalised linearly.
 FK_BETA = 0.05
+#: added to both sides' kinetic statistics (m/s) before the log ratio of ``loss.energy_relative``, so that a
+#: nearly still joint is not an unbounded error.
+ENERGY_FLOOR = 0.02
 
 
 @dataclass
@@ -76,6 +81,19 @@ def kinetic_stats(joints: torch.Tensor, fps: int, eps: float = 1e-6) -> torch.Te
     vertical = _rms(vel[..., UP].square(), -2, eps)
     expenditure = acc.square().sum(-1).add(eps).sqrt().mean(-2) / fps
     return torch.stack((horizontal, vertical, expenditure), dim=-1)
+
+
+def energy_error(stats: torch.Tensor, stats_true: torch.Tensor, relative: bool = False) -> torch.Tensor:
+    """Per-statistic error of :func:`kinetic_stats` (..., j, 3) against the data's, same shape.
+
+    Absolute: |s - s_true| in m/s, so fast joints (wrists, feet moving horizontally) dominate.
+    ``relative``: |log((s + f) / (s_true + f))| with f = :data:`ENERGY_FLOOR`, so a knee whose
+    vertical speed is 60 % of the data's counts as much as a wrist at 60 %, however slow it is;
+    feature-normalised metrics (FID_k, GMR) weigh the joints that way too.
+    """
+    if relative:
+        return (stats.add(ENERGY_FLOOR).log() - stats_true.add(ENERGY_FLOOR).log()).abs()
+    return (stats - stats_true).abs()
 
 
 def floor_relative(joints: torch.Tensor) -> torch.Tensor:
@@ -119,7 +137,8 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     if cfg.energy > 0 or cfg.prior_energy > 0:
         stats_true = kinetic_stats(joints_true, layout.fps)
     if cfg.energy > 0:
-        terms["energy"] = _masked_mean((kinetic_stats(joints, layout.fps) - stats_true).abs(), mask)
+        terms["energy"] = _masked_mean(energy_error(kinetic_stats(joints, layout.fps), stats_true,
+                                                    cfg.energy_relative), mask)
     if cfg.prior_energy > 0:
         if out.prior_recon is None:
             raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
