@@ -134,7 +134,7 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     vel, vel_true = layout.velocity(joints), layout.velocity(joints_true)
     terms["fk_velocity"] = _masked_mean(
         F.smooth_l1_loss(vel, vel_true, reduction="none", beta=FK_BETA * layout.fps), mask) / layout.fps
-    if cfg.energy > 0 or cfg.prior_energy > 0:
+    if cfg.energy > 0 or (cfg.prior_energy > 0 and not cfg.prior_energy_local):
         stats_true = kinetic_stats(joints_true, layout.fps)
     if cfg.energy > 0:
         terms["energy"] = _masked_mean(energy_error(kinetic_stats(joints, layout.fps), stats_true,
@@ -143,11 +143,12 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
         if out.prior_recon is None:
             raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
         joints_prior = layout.to_joints(model.motion_norm.denormalize(out.prior_recon))
-        stats_prior_true = stats_true
         if cfg.prior_energy_local:
             joints_prior = floor_relative(joints_prior)
             stats_prior_true = kinetic_stats(floor_relative(joints_true), layout.fps)
-        terms["prior_energy"] = _masked_mean((kinetic_stats(joints_prior, layout.fps) - stats_prior_true).abs(),
+        else:
+            stats_prior_true = stats_true
+        terms["prior_energy"] = _masked_mean(energy_error(kinetic_stats(joints_prior, layout.fps), stats_prior_true),
                                              mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
