@@ -180,12 +180,15 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
     assert [(r["precision"], r["dancers"]) for r in result["results"]] == [(p, n) for p in precisions for n in (1, 3)]
     assert result["matmul_peak_gflops"]["fp32"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
     # both rates are timings (another process on the cores moves either), so only their use is checked
+    # the fractions come from the unrounded rate; the JSON keeps it to 0.1 GFLOP/s, which is a large part of a
+    # slow run's few GFLOP/s, so the tolerance is that rounding over the peak plus the fraction's own
     for r in result["results"]:
         p = r["precision"]
-        assert result["matmul_sustained_gflops"][p] > 0
-        assert r["fraction_of_peak"] == pytest.approx(r["model_gflops"] / result["matmul_peak_gflops"][p], abs=2e-3)
-        assert r["fraction_of_sustained_peak"] == pytest.approx(
-            r["model_gflops"] / result["matmul_sustained_gflops"][p], abs=2e-3)
+        peak, sustained = result["matmul_peak_gflops"][p], result["matmul_sustained_gflops"][p]
+        assert sustained > 0
+        assert r["fraction_of_peak"] == pytest.approx(r["model_gflops"] / peak, abs=5e-4 + 0.05 / peak)
+        assert r["fraction_of_sustained_peak"] == pytest.approx(r["model_gflops"] / sustained,
+                                                                abs=5e-4 + 0.05 / sustained)
     for r in result["results"]:
         account = r["flops"]
         assert account["total_flops"] == account["music_flops"] + account["dancer_flops"] > 0
