@@ -198,14 +198,16 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
 
 def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     """The tolerance of --precision bf16, on the shipped (tiny preset) model: without foot locking and
-    beat snapping, every joint within 2 cm of fp32 and a mean difference under 4 mm (measured on 3
-    styles x 2 seeds: max 9.7-13.3 mm, mean 1.3-3.1 mm); with them (the default), a median difference
-    under 5 mm and a mean under 2 cm (measured on the 6: median 1.3-2.6 mm, mean 2.4-14.5 mm, 99th
-    percentile 2-22 cm, 5.3-8.6 mm on this track): a contact decision at its height or speed threshold
+    beat snapping, every joint within 2 cm of fp32 and a mean difference under 4 mm on this track and seed
+    (measured on 3 styles x 2 seeds, each coordinate: max 15.2 mm and mean 2.8 mm here, 8.6-10.1 mm and
+    1.2-1.7 mm on the other styles, 56 mm and 4.4 mm with this track's other seed, where the integrated
+    floor path drifted); with them (the default), a median difference under 5 mm and a mean under 2 cm
+    (measured on the 6: median 1.2-3.3 mm, mean 2.0-7.3 mm, 99th percentile 1.0-7.4 cm, 2.2 mm and
+    3.1 mm on this track): a contact decision at its height or speed threshold
     may flip a frame, which moves the held point of that contact, and a kinematic beat found a frame
     apart re-times the motion around it by a frame, so the tail is long while most joints agree. The quality table
-    hardly moves (FID_k 42.5 / 42.2, GMR 32.9 / 32.4 for bf16 / fp32 on the synthetic test split; seed 1:
-    47.5 / 47.1, 34.5 / 33.8)."""
+    hardly moved on an earlier shipped model (FID_k 42.5 / 42.2, GMR 32.9 / 32.4 for bf16 / fp32 on the
+    synthetic test split; seed 1: 47.5 / 47.1, 34.5 / 33.8)."""
     from troupe.data import music_synth
     from troupe.generate import bf16_supported, resolve_precision
 
