@@ -226,6 +226,26 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")
 
 
+def test_auto_precision_wants_native_bf16_not_onednn_emulation(monkeypatch):
+    """AVX512 without AVX512-BF16 or AMX converts bf16 to fp32 and back (3-4x slower than fp32), so
+    ``auto`` must pick fp32 there; the flags of /proc/cpuinfo decide where torch has no probe."""
+    import torch
+
+    from troupe import precision
+
+    for bf16, amx, want in ((False, False, "fp32"), (True, False, "bf16"), (False, True, "bf16")):
+        monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda v=bf16: v, raising=False)
+        monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v, raising=False)
+        monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: True, raising=False)
+        assert precision.resolve_precision("auto") == want
+    monkeypatch.delattr(torch.cpu, "_is_amx_tile_supported")
+    for flags, want in (({"avx512f", "avx512bw"}, "fp32"), ({"avx512f", "avx512_bf16"}, "bf16"),
+                        ({"amx_bf16", "amx_tile"}, "bf16"), (set(), "fp32")):
+        monkeypatch.setattr(precision, "_cpu_flags", lambda f=flags: f)
+        assert precision.resolve_precision("auto") == want
+    assert precision.resolve_precision("bf16") == "bf16"  # asked for by name, it runs anyway
+
+
 def test_a_big_dance_goes_through_scratch_files_with_the_same_result(monkeypatch, tmp_path):
     """Above SPILL_DANCER_FRAMES the arrays live in memory-mapped scratch files; the dance and the
     saved file are the same as in memory."""

@@ -10,12 +10,29 @@ from troupe.errors import TroupeError
 PRECISIONS = ("auto", "fp32", "bf16")
 
 
-def bf16_supported() -> bool:
-    """Whether this CPU runs bfloat16 matrix products natively (AVX512-BF16 or AMX, via oneDNN)."""
+def _cpu_flags() -> set[str]:
+    """The CPU feature flags of ``/proc/cpuinfo`` (Linux); empty where it cannot be read."""
     try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def bf16_supported() -> bool:
+    """Whether this CPU runs bfloat16 matrix products natively: AVX512-BF16 or AMX.
+
+    oneDNN also "supports" bf16 on plain AVX512 by converting to fp32 and back, which runs
+    matmuls 3-4x slower than fp32 (measured: 34 against 122 GFLOP/s), so that does not count.
+    Asks torch's CPU feature probe; without it (another torch), the flags of ``/proc/cpuinfo``.
+    """
+    probes = [getattr(torch.cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
+    if all(callable(p) for p in probes):
+        return any(bool(p()) for p in probes)
+    return bool(_cpu_flags() & {"avx512_bf16", "amx_bf16"})
 
 
 def resolve_precision(precision: str) -> str:
