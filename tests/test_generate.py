@@ -198,14 +198,16 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
 
 def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     """The tolerance of --precision bf16, on the shipped (tiny preset) model: without foot locking and
-    beat snapping, every joint within 2 cm of fp32 and a mean difference under 4 mm on this track and seed
-    (measured on 3 styles x 2 seeds, each coordinate: max 15.2 mm and mean 2.8 mm here, 8.6-10.1 mm and
-    1.2-1.7 mm on the other styles, 56 mm and 4.4 mm with this track's other seed, where the integrated
-    floor path drifted); with them (the default), a median difference under 5 mm and a mean under 2 cm
-    (measured on the 6: median 1.2-3.3 mm, mean 2.0-7.3 mm, 99th percentile 1.0-7.4 cm, 2.2 mm and
-    3.1 mm on this track): a contact decision at its height or speed threshold
-    may flip a frame, which moves the held point of that contact, and a kinematic beat found a frame
-    apart re-times the motion around it by a frame, so the tail is long while most joints agree. The quality table
+    beat snapping, every joint within 1 cm of fp32 and a mean difference under 2 mm on this track and seed
+    (measured on 3 styles x 2 seeds, each coordinate: max 3.8 mm and mean 1.1 mm here, 3.3-5.7 mm and
+    0.4-1.6 mm on the others; joints relative to the pelvis within 0.7 mm). That holds because the model's
+    edges run in fp32 under autocast (``troupe.model.layers.fp32_layer``): with the phase curve, the
+    neighbour paths and the predicted velocity rounded to bf16 the same 6 cases differed by up to 8.6-56 mm
+    (mean 1.2-4.4 mm, 4.5-6.4 mm relative to the pelvis). With locking and snapping (the default), a median
+    difference under 2 mm and a mean under 5 mm (measured on the 6: median 0.15-1.0 mm, mean 0.5-2.7 mm,
+    1.0 and 1.1 mm on this track): a contact decision at its height or speed threshold may flip a frame,
+    which moves the held point of that contact, and a kinematic beat found a frame apart re-times the motion
+    around it by a frame, so the tail is long (max up to 38 cm) while most joints agree. The quality table
     hardly moved on an earlier shipped model (FID_k 42.5 / 42.2, GMR 32.9 / 32.4 for bf16 / fp32 on the
     synthetic test split; seed 1: 47.5 / 47.1, 34.5 / 33.8)."""
     from troupe.data import music_synth
@@ -220,9 +222,9 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
         assert a.meta["precision"] == "fp32" and b.meta["precision"] == "bf16"
         diff = np.abs(a.joints - b.joints)
         if lock:
-            assert np.median(diff) < 0.005 and diff.mean() < 0.02
+            assert np.median(diff) < 0.002 and diff.mean() < 0.005
         else:
-            assert diff.max() < 0.02 and diff.mean() < 0.004
+            assert diff.max() < 0.01 and diff.mean() < 0.002
     assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")
 
 

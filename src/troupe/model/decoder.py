@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from troupe.config import ModelConfig
-from troupe.model.layers import DecoderBlock, sinusoidal_positions
+from troupe.model.layers import DecoderBlock, fp32_layer, sinusoidal_positions
 
 KV = tuple[torch.Tensor, torch.Tensor]
 
@@ -34,8 +34,9 @@ class Decoder(nn.Module):
 
     def forward(self, curve: torch.Tensor, music_kv: list[KV]) -> torch.Tensor:
         """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim)."""
-        h = self.curve_in(curve)
+        # the curve's projections and the head run in fp32 under autocast (see fp32_layer)
+        h = fp32_layer(self.curve_in, curve)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         for block, skip, kv in zip(self.blocks, self.skips, music_kv):
-            h = block(h + skip(curve), kv)
-        return self.head(self.norm(h))
+            h = block(h + fp32_layer(skip, curve), kv)
+        return fp32_layer(self.head, self.norm(h))

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from troupe.config import ModelConfig
-from troupe.model.layers import DecoderBlock, sinusoidal_positions
+from troupe.model.layers import DecoderBlock, fp32_layer, sinusoidal_positions
 from troupe.motion import MotionLayout
 
 
@@ -156,23 +156,25 @@ class GlobalMotionPredictor(nn.Module):
         Returns:
             horizontal velocity (..., t, 2) m/s and root height (..., t) m.
         """
+        # the input projections and the head run in fp32 under autocast (see fp32_layer): a
+        # neighbour path or a velocity in bf16 drifts the integrated floor path by centimetres
         x = torch.cat([local[..., s] for s in local_blocks(self.layout)], dim=-1)
-        h = self.motion_in(x)
+        h = fp32_layer(self.motion_in, x)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         if self.music_in is not None:
             if music is None:
                 raise ValueError("this global motion predictor reads the music embedding: pass music")
-            h = h + self.music_in(music).unsqueeze(-3).to(h.dtype)  # (b, t, c) -> (b, 1, t, c) over dancers
-        mem_phase = self.phase_in(phase.flatten(-2))  # (..., t, c)
+            h = h + fp32_layer(self.music_in, music).unsqueeze(-3)  # (b, t, c) -> (b, 1, t, c) over dancers
+        mem_phase = fp32_layer(self.phase_in, phase.flatten(-2))  # (..., t, c)
         mem_phase = mem_phase + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
-        nb = self.neighbour_in(self.neighbours(neighbours.flatten(-2)))  # (..., k, c)
+        nb = fp32_layer(self.neighbour_in, fp32_layer(self.neighbours, neighbours.flatten(-2)))  # (..., k, c)
         nb = nb * neighbour_mask.unsqueeze(-1).to(nb.dtype)  # absent neighbours give zero tokens
         memory = torch.cat((mem_phase, nb), dim=-2)
         lead = h.shape[:-2]
         h, memory = h.reshape(-1, *h.shape[-2:]), memory.reshape(-1, *memory.shape[-2:])
         for block in self.blocks:
             h = block(h, block.cross_attn.project_kv(memory))
-        out = self.head(self.norm(h)).reshape(*lead, -1, 3)
+        out = fp32_layer(self.head, self.norm(h)).reshape(*lead, -1, 3)
         return out[..., :2], out[..., 2]
 
 

@@ -24,6 +24,19 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def fp32_layer(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``layer(x)`` in float32 even under autocast: (..., a) -> float32 (..., b), for a linear layer or an MLP.
+
+    For the thin layers at a model's edges (the inputs that carry measured quantities, the output
+    head): bfloat16 keeps 3 significant digits, so a phase curve, a neighbour's trajectory in
+    metres or a predicted velocity rounded to it moves the dance by millimetres to centimetres,
+    while these layers are about 2 % of the FLOPs. An fp32 input projection also keeps the
+    residual stream that follows it in fp32 (autocast's bf16 block outputs are added to it).
+    """
+    with torch.autocast(x.device.type, enabled=False):
+        return layer(x.float())
+
+
 def sinusoidal_positions(length: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
     """Fixed sinusoidal position codes (t, c) (Vaswani et al.), defined for any length.
 
