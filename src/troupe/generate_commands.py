@@ -116,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         f"{MAX_TEMPERATURE:g}: more varied)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
-                        "(default: bf16 where supported)")
+                        "(default: bf16 where the CPU runs it natively, AVX512-BF16 or AMX)")
     p.add_argument("--batch", type=positive_int, default=DECODE_BATCH,
                    help=f"dancers decoded at once (default {DECODE_BATCH}; more uses more memory)")
     p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,
