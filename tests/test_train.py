@@ -71,6 +71,44 @@ def test_bad_checkpoints_are_refused(run, tmp_path):
         load_checkpoint(future)
 
 
+def test_averaged_checkpoint_is_the_weighted_mean_and_refuses_other_lineages(run, tmp_path):
+    """average_checkpoints (the shipped model is one): floats averaged with the given weights,
+    normalisers kept, a mixed-up pair refused before anything is written."""
+    from troupe.checkpoint import average_checkpoints
+
+    src = torch.load(run.last_checkpoint, weights_only=True)
+    moved = {k: (v + 1.0 if v.is_floating_point() and "_norm." not in k else v) for k, v in src["state_dict"].items()}
+    other = tmp_path / "other.ckpt"
+    torch.save({**src, "state_dict": moved}, other)
+    out = average_checkpoints([run.last_checkpoint, other], tmp_path / "soup.ckpt", weights=[3, 1], half=False)
+    soup = torch.load(out, weights_only=True)
+    key = next(k for k in src["state_dict"] if k.endswith("weight") and "_norm." not in k)
+    torch.testing.assert_close(soup["state_dict"][key], src["state_dict"][key] + 0.25)
+    assert torch.equal(soup["state_dict"]["model.motion_norm.std"], src["state_dict"]["model.motion_norm.std"])
+    assert [a["weight"] for a in soup["troupe"]["averaged_from"]] == [0.75, 0.25]
+    model, cfg, _ = load_checkpoint(out)
+    assert cfg == FAST and not model.training
+    half = average_checkpoints([run.last_checkpoint, other], tmp_path / "half.ckpt")
+    assert torch.load(half, weights_only=True)["state_dict"][key].dtype == torch.float16
+
+    renorm = {k: (v * 2 if k == "model.motion_norm.std" else v) for k, v in src["state_dict"].items()}
+    torch.save({**src, "state_dict": renorm}, tmp_path / "renorm.ckpt")
+    model_cfg = src["troupe"]["config"]["model"]  # same weights' shapes, another model
+    other_cfg = {**src["troupe"], "config": {**src["troupe"]["config"],
+                                             "model": {**model_cfg, "dropout": model_cfg["dropout"] + 0.1}}}
+    torch.save({**src, "troupe": other_cfg}, tmp_path / "other_cfg.ckpt")
+    for bad, match in (([run.last_checkpoint, tmp_path / "renorm.ckpt"], "normalisation"),
+                       ([run.last_checkpoint, tmp_path / "other_cfg.ckpt"], "model config"),
+                       ([run.last_checkpoint], "at least two")):
+        with pytest.raises(TroupeError, match=match):
+            average_checkpoints(bad, tmp_path / "bad.ckpt")
+        assert not (tmp_path / "bad.ckpt").exists()
+    with pytest.raises(TroupeError, match="weight"):
+        average_checkpoints([run.last_checkpoint, other], tmp_path / "bad.ckpt", weights=[1, -1])
+    with pytest.raises(TroupeError, match="exists"):
+        average_checkpoints([run.last_checkpoint, other], out)
+
+
 class _Payload:
     def __init__(self, path):
         self.path = path

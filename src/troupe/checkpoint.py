@@ -1,4 +1,4 @@
-"""Checkpoint files: the shipped model's path, slim export for generation, and loading.
+"""Checkpoint files: the shipped model's path, slim export for generation, weight averaging, and loading.
 
 Apart from :mod:`troupe.train` so that generation reads a checkpoint without importing
 Lightning (about 3 s of a ``troupe generate`` run here).
@@ -51,6 +51,56 @@ def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start
     if start_mixture is not None:
         info["start_mixture"] = start_mixture
     slim = {"state_dict": state, "troupe": info, "global_step": ckpt.get("global_step", 0)}
+    with atomic_path(dst, overwrite=overwrite) as tmp:
+        torch.save(slim, tmp)
+    return Path(dst)
+
+
+def average_checkpoints(srcs: list[str | Path], dst: str | Path, weights: list[float] | None = None,
+                        half: bool = True, overwrite: bool = False) -> Path:
+    """Write the weighted mean of checkpoints' weights as a slim checkpoint (a "model soup").
+
+    For runs of one lineage, e.g. a model and its fine-tuning: all must share the model config
+    and the data normalisers (``*_norm`` buffers), which are checked, since a mean across
+    normalisations means nothing. ``weights`` (default equal) are normalised to sum to 1.
+    Floating-point tensors are averaged in fp32, then stored in fp16 if ``half``; everything else
+    must be equal. Metadata (config, start mixture) comes from the first; its ``averaged_from``
+    records each source's file name, weight and step.
+    """
+    if len(srcs) < 2:
+        raise TroupeError("average_checkpoints needs at least two checkpoints")
+    weights = [1.0] * len(srcs) if weights is None else [float(w) for w in weights]
+    if len(weights) != len(srcs) or min(weights) < 0 or sum(weights) <= 0:
+        raise TroupeError(f"need one weight >= 0 per checkpoint, not all 0 (got {weights} for {len(srcs)})")
+    weights = [w / sum(weights) for w in weights]
+    ckpts = []
+    for src in srcs:
+        load_checkpoint(src)  # the same checks as for generation
+        ckpts.append(torch.load(src, map_location="cpu", weights_only=True))
+    first = ckpts[0]
+    for src, ckpt in zip(srcs[1:], ckpts[1:]):
+        if ckpt["troupe"]["config"]["model"] != first["troupe"]["config"]["model"]:
+            raise TroupeError(f"{src}: another model config than {srcs[0]}'s; only one architecture averages")
+        if set(ckpt["state_dict"]) != set(first["state_dict"]):
+            raise TroupeError(f"{src}: other weights than {srcs[0]}'s")
+        for k, v in first["state_dict"].items():
+            other = ckpt["state_dict"][k]
+            if other.shape != v.shape:
+                raise TroupeError(f"{src}: {k} has shape {tuple(other.shape)}, not {tuple(v.shape)}")
+            fixed = "_norm." in k or not v.is_floating_point()
+            if fixed and not torch.equal(other.to(v.dtype), v):
+                raise TroupeError(f"{src}: {k} differs from {srcs[0]}'s (another dataset's normalisation?)")
+    state = {}
+    for k, v in first["state_dict"].items():
+        if "_norm." in k or not v.is_floating_point():
+            state[k] = v
+            continue
+        mean = sum(w * c["state_dict"][k].float() for w, c in zip(weights, ckpts))
+        state[k] = mean.half() if half else mean
+    info = dict(first["troupe"])
+    info["averaged_from"] = [{"file": Path(s).name, "weight": round(w, 6), "global_step": int(c.get("global_step", 0))}
+                             for s, w, c in zip(srcs, weights, ckpts)]
+    slim = {"state_dict": state, "troupe": info, "global_step": int(first.get("global_step", 0))}
     with atomic_path(dst, overwrite=overwrite) as tmp:
         torch.save(slim, tmp)
     return Path(dst)
