@@ -250,7 +250,8 @@ class DanceGenerator:
 
     @staticmethod
     def _precision(bf16: bool):
-        """Autocast the model's matmuls to bfloat16 (weights stay fp32; outputs are cast back)."""
+        """Autocast the model's matmuls to bfloat16 (weights stay fp32; outputs are cast back); the
+        decoder's and the global predictor's edge layers opt out (:func:`troupe.model.layers.fp32_layer`)."""
         return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
 
     @torch.no_grad()
