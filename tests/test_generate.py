@@ -208,8 +208,8 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     1.0 and 1.1 mm on this track): a contact decision at its height or speed threshold may flip a frame,
     which moves the held point of that contact, and a kinematic beat found a frame apart re-times the motion
     around it by a frame, so the tail is long (max up to 38 cm) while most joints agree. The quality table
-    hardly moved on an earlier shipped model (FID_k 42.5 / 42.2, GMR 32.9 / 32.4 for bf16 / fp32 on the
-    synthetic test split; seed 1: 47.5 / 47.1, 34.5 / 33.8)."""
+    does not move (synthetic test split, seeds 0-2, bf16 / fp32: FID_k 41.3 / 41.3, GMR 37.2 / 37.2, BAS
+    0.474 / 0.476)."""
     from troupe.data import music_synth
     from troupe.generate import bf16_supported, resolve_precision
 
