@@ -30,8 +30,9 @@ def fp32_layer(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
     For the thin layers at a model's edges (the inputs that carry measured quantities, the output
     head): bfloat16 keeps 3 significant digits, so a phase curve, a neighbour's trajectory in
     metres or a predicted velocity rounded to it moves the dance by millimetres to centimetres,
-    while these layers are about 2 % of the FLOPs. An fp32 input projection also keeps the
-    residual stream that follows it in fp32 (autocast's bf16 block outputs are added to it).
+    while these layers are about 6 % of the paper preset's FLOPs per dancer-frame (mostly the
+    decoder's curve skips). An fp32 input projection also keeps the residual stream that follows
+    it in fp32 (autocast's bf16 block outputs are added to it).
     """
     with torch.autocast(x.device.type, enabled=False):
         return layer(x.float())
