@@ -177,6 +177,7 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
     from troupe.generate import bf16_supported
 
     precisions = ["fp32", "bf16"] if bf16_supported() else ["fp32"]
+    assert result["machine"]["bf16_native"] == bf16_supported()
     assert [(r["precision"], r["dancers"]) for r in result["results"]] == [(p, n) for p in precisions for n in (1, 3)]
     assert result["matmul_peak_gflops"]["fp32"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
     # both rates are timings (another process on the cores moves either), so only their use is checked
@@ -193,7 +194,8 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
         account = r["flops"]
         assert account["total_flops"] == account["music_flops"] + account["dancer_flops"] > 0
         assert 0 < r["model_share_of_wall"] <= 1 and r["model_gflops"] > 0
-    assert "GFLOP/s" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "GFLOP/s" in printed and ("bf16 not timed" in printed) == (not bf16_supported())
 
 
 def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):

@@ -129,9 +129,13 @@ def timing_row(account: dict, dancer_frames: int, wall_s: float, model_s: float,
 
 
 def machine_info() -> dict:
-    """What a benchmark ran on: cores, torch threads, platform, torch version."""
+    """What a benchmark ran on: cores, torch threads, platform, torch version, and whether the CPU
+    runs bf16 natively (:func:`troupe.precision.bf16_supported`; without it a bf16 row is oneDNN's
+    slow emulation)."""
+    from troupe.precision import bf16_supported
+
     return {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-            "platform": platform.platform(), "torch": torch.__version__}
+            "platform": platform.platform(), "torch": torch.__version__, "bf16_native": bf16_supported()}
 
 
 def write_json(path: str | os.PathLike, data: dict) -> None:
@@ -204,6 +208,8 @@ def cmd_bench(args: argparse.Namespace) -> None:
     peaks = ", ".join(f"{k} {v} GFLOP/s" for k, v in result["matmul_peak_gflops"].items())
     sustained = ", ".join(f"{k} {v}" for k, v in result["matmul_sustained_gflops"].items())
     print(f"matmul peak on this machine: {peaks} (best single product); sustained over 2 s: {sustained}")
+    if "bf16" in precisions and not result["machine"]["bf16_native"]:
+        print("bf16 not timed: this CPU has no native bf16 (AVX512-BF16 or AMX); oneDNN's emulation is slower than fp32")
     for r in result["results"]:
         print(f"{r['precision']:>5} {r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
               f"{r['dancer_frames_per_s']:.0f} dancer-frames/s; model {100 * r['model_share_of_wall']:.0f} % of the "
