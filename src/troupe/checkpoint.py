@@ -73,26 +73,25 @@ def average_checkpoints(srcs: list[str | Path], dst: str | Path, weights: list[f
     if len(weights) != len(srcs) or min(weights) < 0 or sum(weights) <= 0:
         raise TroupeError(f"need one weight >= 0 per checkpoint, not all 0 (got {weights} for {len(srcs)})")
     weights = [w / sum(weights) for w in weights]
-    ckpts = []
-    for src in srcs:
-        load_checkpoint(src)  # the same checks as for generation
-        ckpts.append(torch.load(src, map_location="cpu", weights_only=True))
+    loaded = [load_checkpoint(src) for src in srcs]  # the same checks as for generation; (model, cfg, raw dict)
+    ckpts = [ckpt for _, _, ckpt in loaded]
     first = ckpts[0]
-    for src, ckpt in zip(srcs[1:], ckpts[1:]):
-        if ckpt["troupe"]["config"]["model"] != first["troupe"]["config"]["model"]:
+
+    def kept(key: str, value: torch.Tensor) -> bool:  # copied from the first, and must be equal in all
+        return "_norm." in key or not value.is_floating_point()
+
+    for src, (_, cfg, ckpt) in zip(srcs[1:], loaded[1:]):
+        if cfg.model != loaded[0][1].model:
             raise TroupeError(f"{src}: another model config than {srcs[0]}'s; only one architecture averages")
         if set(ckpt["state_dict"]) != set(first["state_dict"]):
             raise TroupeError(f"{src}: other weights than {srcs[0]}'s")
-        for k, v in first["state_dict"].items():
+        for k, v in first["state_dict"].items():  # shapes match: each loaded into the same config
             other = ckpt["state_dict"][k]
-            if other.shape != v.shape:
-                raise TroupeError(f"{src}: {k} has shape {tuple(other.shape)}, not {tuple(v.shape)}")
-            fixed = "_norm." in k or not v.is_floating_point()
-            if fixed and not torch.equal(other.to(v.dtype), v):
+            if kept(k, v) and not torch.equal(other.to(v.dtype), v):
                 raise TroupeError(f"{src}: {k} differs from {srcs[0]}'s (another dataset's normalisation?)")
     state = {}
     for k, v in first["state_dict"].items():
-        if "_norm." in k or not v.is_floating_point():
+        if kept(k, v):
             state[k] = v
             continue
         mean = sum(w * c["state_dict"][k].float() for w, c in zip(weights, ckpts))
