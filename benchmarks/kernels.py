@@ -141,7 +141,7 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
     w = cfg.window
     g = torch.Generator().manual_seed(0)
     music = torch.randn(1, w, cfg.music_dim, generator=g)
-    prior, kv, emb = model.music_context(music)
+    prior, _, kv, emb = model.music_context(music)
     z = prior.per_dancer(dancers).sample(g)
     nb = torch.randn(1, dancers, cfg.neighbours, w, 2, generator=g)
     ok = torch.ones(1, dancers, cfg.neighbours, dtype=torch.bool)

@@ -45,6 +45,12 @@ class ModelConfig:
       sections while the legs keep dancing, that leaves the travel unpredictable. Measured on the
       synthetic data (README, Training): validation velocity error 0.221 -> 0.180 m/s, generated
       root speeds unchanged.
+    * ``prior_modes``: K > 1 gives the prior a mixture of K candidate frequency / offset sets,
+      one taken by each dancer (:mod:`troupe.model.modes`), where the paper's prior gives the
+      whole group one. Fitted to a trained model by ``troupe fit-modes`` (or trained with
+      ``loss.prior_modes``). Measured on the shipped model with 16 modes (checkpoints/README.md):
+      mixed, so not shipped: the held-out set's FID_k and GMR improve, its FID_g and foot
+      contact and the validation split's FID_k get worse.
     """
 
     width: int = 512
@@ -67,6 +73,7 @@ class ModelConfig:
     quadrature: bool = False
     beat_phase: bool = False
     global_music: bool = False
+    prior_modes: int = 0
 
 
 @dataclass(frozen=True)
@@ -84,7 +91,9 @@ class LossConfig:
     same for a decoding of a prior sample; costs a second decoder pass per step), with
     ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
     every frame (heights stay absolute), so that matching it cannot be done by travelling;
-    ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones.
+    ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones;
+    ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
+    and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
     """
 
     rot: float = 1.0
@@ -106,6 +115,7 @@ class LossConfig:
     prior_energy: float = 0.0
     prior_energy_local: bool = False
     energy_relative: bool = False
+    prior_modes: float = 0.0
 
 
 @dataclass(frozen=True)

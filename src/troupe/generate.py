@@ -44,6 +44,7 @@ from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
+from troupe.model.modes import choose
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
@@ -132,7 +133,8 @@ class DanceGenerator:
             temperature: the spread of the prior's samples around its mean, as a multiple of the
                 prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
                 varied dancers). Scales the noise of the amplitudes and phase shifts, the
-                parameters the prior draws.
+                parameters the prior draws; with prior modes (``ModelConfig.prior_modes``) each
+                dancer draws its mode at any temperature above 0, and at 0 takes the likeliest.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -271,6 +273,8 @@ class DanceGenerator:
         model_s, started = 0.0, time.perf_counter()
         eps_a = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
         eps_s = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
+        # each dancer's place in the prior's mode mixture, kept for the whole dance (troupe.model.modes)
+        mode_u = torch.rand(n, generator=g) if self.cfg.prior_modes > 1 else None
 
         spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
         rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)
@@ -287,9 +291,14 @@ class DanceGenerator:
             # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
             # drift the periodic curve by a large fraction of a cycle over a window
             tick = time.perf_counter()
-            prior, kv, emb = model.music_context(music[None, s:s + w])
+            prior, modes, kv, emb = model.music_context(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
+            if modes is not None and latents is None:  # each dancer's own F and B: (n, d)
+                modes = modes.index(0)
+                k = choose(modes, mode_u, greedy=temperature == 0)
+                prior = PhaseParams(prior.amp, modes.freq[k], modes.offset[k], prior.shift, prior.amp_log_std,
+                                    prior.shift_log_std)
             if latents is not None:  # given phase parameters (encode) instead of prior samples
                 z = latents[wi]
             else:

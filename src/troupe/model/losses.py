@@ -36,6 +36,7 @@ import torch.nn.functional as F
 from troupe.config import LossConfig
 from troupe.metrics.kinetic import HORIZONTAL, UP
 from troupe.model.global_motion import integrate
+from troupe.model.modes import mode_nll
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
 
@@ -164,6 +165,12 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
           + F.smooth_l1_loss(prior.offset.expand_as(out.posterior.offset), out.posterior.offset.detach(),
                              reduction="none"))
     terms["prior_fb"] = _masked_mean(fb, mask)
+    if cfg.prior_modes > 0:
+        if out.prior_modes is None:
+            raise ValueError("loss.prior_modes needs a model with model.prior_modes > 1")
+        # the posterior's F and B are the targets, as for prior_fb: (b, m, d) against modes (b, K[, d])
+        terms["prior_modes"] = _masked_mean(mode_nll(out.prior_modes, out.posterior.freq.detach(),
+                                                     out.posterior.offset.detach(), t), mask)
 
     # global motion predictor: L_trans (integrated path and height) + L_vel, L1 norms
     fps = layout.fps
@@ -186,7 +193,8 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
                "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
-               "global_energy": cfg.global_energy, "prior_energy": cfg.prior_energy}
+               "global_energy": cfg.global_energy, "prior_energy": cfg.prior_energy,
+               "prior_modes": cfg.prior_modes}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
                                                         "fk_joints", "fk_velocity"))

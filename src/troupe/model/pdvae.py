@@ -24,6 +24,7 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
+from troupe.model.modes import ModeParams
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -36,7 +37,8 @@ class PDVAEOutput:
     (b, m, t, 2) m/s and ``root_height`` (b, m, t) m, and the true ``root_path`` relative to each
     dancer's start (b, m, t, 2) with ``root_y`` (b, m, t). ``prior_recon`` (b, m, t, motion_dim),
     normalised: the decoding of one prior sample per dancer, as generation decodes (only with
-    ``forward(..., decode_prior=True)``, else None)."""
+    ``forward(..., decode_prior=True)``, else None); ``prior_modes`` the prior's modes, fields
+    (b, K[, d]) (None without ``ModelConfig.prior_modes``)."""
 
     recon: torch.Tensor
     target: torch.Tensor
@@ -48,6 +50,7 @@ class PDVAEOutput:
     root_path: torch.Tensor
     root_y: torch.Tensor
     prior_recon: torch.Tensor | None = None
+    prior_modes: ModeParams | None = None
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -119,7 +122,7 @@ class PDVAE(nn.Module):
         target = self.motion_norm.normalize(canonicalize(motion, self.layout))
         emb = self.embed_music(music)
         posterior = self.encoder(target, emb)
-        prior = self.prior(emb)
+        prior, modes = self.prior.with_modes(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
         music_kv = self.decoder.music_kv(emb)
         recon = self.decoder(self.curve(z, t), music_kv)
@@ -137,20 +140,22 @@ class PDVAE(nn.Module):
         velocity, height = self.global_motion(target, phase, nb, nb_ok, emb)
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
-                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon)
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
+                           prior_modes=modes)
 
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
         """The per-track work: p(z | music) (b, d) and the decoder's music keys/values. Raw music (b, t, f)."""
-        prior, kv, _ = self.music_context(music)
+        prior, _, kv, _ = self.music_context(music)
         return prior, kv
 
     @torch.no_grad()
-    def music_context(self, music: torch.Tensor) -> tuple[PhaseParams, list, torch.Tensor]:
-        """:meth:`prior_for` and the music embedding (b, t, c) the global motion predictor reads
-        with ``global_music``. Raw music (b, t, f)."""
+    def music_context(self, music: torch.Tensor) -> tuple[PhaseParams, ModeParams | None, list, torch.Tensor]:
+        """:meth:`prior_for`, the prior's modes (None without ``prior_modes``) and the music
+        embedding (b, t, c) the global motion predictor reads with ``global_music``. Raw music (b, t, f)."""
         emb = self.embed_music(music)
-        return self.prior(emb), self.decoder.music_kv(emb), emb
+        prior, modes = self.prior.with_modes(emb)
+        return prior, modes, self.decoder.music_kv(emb), emb
 
     @torch.no_grad()
     def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
