@@ -17,7 +17,7 @@ from troupe.errors import TroupeError
 
 #: Modules that add subcommands: each has ``register(subparsers)``.
 COMMAND_MODULES: tuple[str, ...] = ("troupe.generate_commands", "troupe.data.commands", "troupe.train_commands",
-                                     "troupe.evaluate", "troupe.output_commands", "troupe.bench",
+                                     "troupe.fit_modes", "troupe.evaluate", "troupe.output_commands", "troupe.bench",
                                      "troupe.serve.commands")
 
 

@@ -1,0 +1,174 @@
+"""``troupe fit-modes``: fit prior modes (:mod:`troupe.model.modes`) to a trained model.
+
+The encoder's posterior says what frequencies and offsets each dancer of each training window
+really has; the modes head learns to propose them from the prior's pooled music features. The
+rest of the model stays as it is, so this is minutes of CPU, not a training run: each training
+window is encoded once (the posterior means, as :meth:`troupe.generate.DanceGenerator.encode`
+gives them), and the head alone is fitted to those targets with Adam. The result is a new
+checkpoint with ``model.prior_modes`` set; ``troupe generate --checkpoint`` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from troupe.cli import positive_float, positive_int
+from troupe.errors import TroupeError
+
+#: the collected tensors, one row per dancer-window: pooled prior features (c), the prior's F and
+#: B (d each) and the posterior's F and B (d each)
+TARGET_FIELDS = ("summary", "prior_freq", "prior_offset", "freq", "offset")
+
+
+@torch.no_grad()
+def collect_targets(model, seqs, progress: bool = True) -> dict[str, torch.Tensor]:
+    """Every dancer-window of ``seqs`` (loaded :mod:`troupe.data.gdance` sequences) -> tensors
+    of :data:`TARGET_FIELDS`, each (N, c) or (N, d) for N dancer-windows, fp32."""
+    from troupe.generate import DanceGenerator
+    from troupe.generation_windows import window_starts
+
+    gen = DanceGenerator(model)
+    w = model.cfg.window
+    rows = {k: [] for k in TARGET_FIELDS}
+    for seq in tqdm(seqs, desc="encoding", unit="group", disable=not progress):
+        if seq.smpl_poses.shape[1] < w:
+            continue
+        post = gen.encode(seq.smpl_poses, seq.root_trans, seq.music)
+        feats = torch.from_numpy(np.ascontiguousarray(seq.music.features, dtype=np.float32))
+        for q, s in zip(post, window_starts(seq.smpl_poses.shape[1], w)):
+            prior, summary = model.prior.pooled(model.embed_music(feats[None, s:s + w]))
+            n = q.freq.shape[0]  # the window's music side (1, .) is the same for each of its n dancers
+            for k, v in (("summary", summary.expand(n, -1)), ("prior_freq", prior.freq.expand(n, -1)),
+                         ("prior_offset", prior.offset.expand(n, -1)), ("freq", q.freq), ("offset", q.offset)):
+                rows[k].append(v.float())
+    if not rows["summary"]:
+        raise TroupeError(f"no sequence of at least {w} frames to fit the prior modes to")
+    return {k: torch.cat(v) for k, v in rows.items()}
+
+
+def fit_head(head, targets: dict[str, torch.Tensor], window: int, steps: int = 2000, batch: int = 512,
+             lr: float = 3e-3, seed: int = 0, progress: bool = True) -> float:
+    """Fit a :class:`troupe.model.modes.PriorModes` head to collected targets in place with Adam;
+    returns the mean mixture negative log-likelihood of the last 100 steps."""
+    from troupe.model.modes import mode_nll
+
+    g = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(head.parameters(), lr=lr)
+    total = len(targets["summary"])
+    last = []
+    for _ in tqdm(range(steps), desc="fitting modes", unit="step", disable=not progress):
+        idx = torch.randint(0, total, (min(batch, total),), generator=g)
+        t = {k: v[idx] for k, v in targets.items()}
+        modes = head(t["summary"], t["prior_freq"], t["prior_offset"])
+        loss = mode_nll(modes, t["freq"][:, None], t["offset"][:, None], window).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        last = (last + [loss.item()])[-100:]
+    return float(np.mean(last))
+
+
+@torch.no_grad()
+def mean_nll(head, targets: dict[str, torch.Tensor], window: int) -> tuple[float, float]:
+    """The mixture's mean negative log-likelihood of ``targets`` and, for comparison, the mean
+    error of the prior's own (F, B) (the one-mode prior, :func:`troupe.model.modes.mode_errors`)."""
+    from troupe.model.modes import ModeParams, mode_errors, mode_nll
+
+    f, o = targets["prior_freq"], targets["prior_offset"]
+    nll = mode_nll(head(targets["summary"], f, o), targets["freq"][:, None], targets["offset"][:, None], window)
+    one = ModeParams(torch.zeros(len(f), 1), f[:, None], o[:, None])
+    err = mode_errors(one, targets["freq"][:, None], targets["offset"][:, None], window)
+    return float(nll.mean()), float(err.mean())
+
+
+def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | Path, modes: int = 16,
+                    steps: int = 2000, lr: float = 3e-3, seed: int = 0, overwrite: bool = False,
+                    progress: bool = True) -> dict:
+    """Fit ``modes`` prior modes to ``checkpoint`` on the train splits of ``data`` (and report
+    on the first one's validation split, if it has one); write the model with them to ``out``.
+
+    Returns the fit's figures (also stored in the checkpoint's ``prior_modes_fit``).
+    """
+    from troupe.checkpoint import load_checkpoint
+    from troupe.data import gdance
+    from troupe.fileio import atomic_path, check_output_path
+    from troupe.model.pdvae import PDVAE
+
+    if modes < 2:
+        raise TroupeError(f"--modes must be at least 2 (1 is the prior without modes), got {modes}")
+    check_output_path(out, overwrite)  # before minutes of work, not after
+    model, cfg, ckpt = load_checkpoint(checkpoint)
+    if cfg.model.prior_modes > 1:
+        raise TroupeError(f"{checkpoint} already has {cfg.model.prior_modes} prior modes; fit them to the "
+                          f"checkpoint they were added to")
+    torch.manual_seed(seed)
+    cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes))
+    fitted = PDVAE(cfg.model)
+    missing, unexpected = fitted.load_state_dict(model.state_dict(), strict=False)
+    if unexpected or any(not k.startswith("prior.modes.") for k in missing):
+        raise TroupeError(f"{checkpoint}: weights do not match its own config")  # load_checkpoint checked it
+    fitted.eval()
+    train = [s for root in data for s in gdance.load_split(root, "train", fps=cfg.model.fps,
+                                                           min_frames=cfg.model.window, progress=progress)]
+    targets = collect_targets(fitted, train, progress)
+    head = fitted.prior.modes
+    with torch.enable_grad():
+        train_nll = fit_head(head, targets, cfg.model.window, steps=steps, lr=lr, seed=seed, progress=progress)
+    report = {"modes": modes, "steps": steps, "lr": lr, "seed": seed, "dancer_windows": len(targets["summary"]),
+              "data": [str(d) for d in data], "train_nll": round(train_nll, 4)}
+    nll, one = mean_nll(head, targets, cfg.model.window)
+    report.update(train_nll_all=round(nll, 4), train_error_one_mode=round(one, 4))
+    try:
+        val = gdance.load_split(data[0], cfg.data.val_split, fps=cfg.model.fps, min_frames=cfg.model.window,
+                                progress=False)
+    except TroupeError:
+        val = []
+    if val:
+        vt = collect_targets(fitted, val, progress=False)
+        nll, one = mean_nll(head, vt, cfg.model.window)
+        report.update(val_nll=round(nll, 4), val_error_one_mode=round(one, 4))
+    half = any(v.dtype == torch.float16 for v in ckpt["state_dict"].values())
+    state = {f"model.{k}": (v.half() if half and v.is_floating_point() else v)
+             for k, v in fitted.state_dict().items()}
+    info = dict(ckpt["troupe"])
+    info["config"] = cfg.to_dict()
+    info["prior_modes_fit"] = {**report, "from": Path(checkpoint).name}
+    with atomic_path(out, overwrite=overwrite) as tmp:
+        torch.save({"state_dict": state, "troupe": info, "global_step": int(ckpt.get("global_step", 0))}, tmp)
+    return report
+
+
+def cmd_fit_modes(args: argparse.Namespace) -> None:
+    from troupe.checkpoint import shipped_checkpoint
+
+    ckpt = args.checkpoint or shipped_checkpoint()
+    r = fit_prior_modes(ckpt, args.data, args.out, modes=args.modes, steps=args.steps, lr=args.lr, seed=args.seed,
+                        overwrite=args.overwrite, progress=not args.quiet)
+    line = (f"fitted {r['modes']} prior modes on {r['dancer_windows']} dancer-windows: mixture NLL "
+            f"{r['train_nll_all']:.2f} (one mode's error {r['train_error_one_mode']:.2f})")
+    if "val_nll" in r:
+        line += f"; validation {r['val_nll']:.2f} ({r['val_error_one_mode']:.2f})"
+    print(line)
+    print(f"wrote {args.out}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``troupe fit-modes``."""
+    p = sub.add_parser("fit-modes", help="fit prior modes (per-dancer frequencies and offsets) to a trained model")
+    p.add_argument("--checkpoint", help="the trained model (default: the shipped one)")
+    p.add_argument("--data", required=True, action="append",
+                   help="dataset folder whose train split is used (repeatable; the first's val split is reported)")
+    p.add_argument("--out", required=True, help="the checkpoint to write (the model with its modes)")
+    p.add_argument("--modes", type=positive_int, default=16, help="number of modes K (default 16)")
+    p.add_argument("--steps", type=positive_int, default=2000, help="Adam steps of 512 dancer-windows (default 2000)")
+    p.add_argument("--lr", type=positive_float, default=3e-3, help="Adam learning rate (default 3e-3)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_fit_modes)

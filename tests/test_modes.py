@@ -1,0 +1,121 @@
+"""Prior modes (troupe.model.modes): the mixture, its loss term, troupe fit-modes and generation with it."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from cli_helpers import assert_one_line_error, run_cli
+from troupe import audio
+from troupe.checkpoint import load_checkpoint
+from troupe.config import preset
+from troupe.data import music_synth
+from troupe.errors import TroupeError
+from troupe.fit_modes import fit_prior_modes
+from troupe.generate import DanceGenerator
+from troupe.model.losses import pdvae_loss
+from troupe.model.modes import ModeParams, choose, mode_errors, mode_nll
+from troupe.model.pdvae import PDVAE
+from test_model import _batch
+
+TINY = preset("tiny")
+
+
+def _two_modes():
+    """Two modes of 3 channels at offsets 0 and 5, weights 0.25 / 0.75."""
+    freq = torch.full((2, 3), 0.05)
+    offset = torch.stack((torch.zeros(3), torch.full((3,), 5.0)))
+    return ModeParams(torch.log(torch.tensor([0.25, 0.75])), freq, offset)
+
+
+def test_mode_likelihood_follows_the_nearest_mode_and_each_dancer_keeps_its_mode():
+    modes, window = _two_modes(), 32
+    freq = torch.full((2, 3), 0.05)
+    offset = torch.stack((torch.zeros(3), torch.full((3,), 4.9)))  # dancer 0 on mode 0, dancer 1 near mode 1
+    err = mode_errors(modes, freq, offset, window)  # (n, K)
+    assert err.shape == (2, 2)
+    assert err[0, 0] == 0 and err[1, 1] < err[1, 0]
+    nll = mode_nll(modes, freq, offset, window)
+    # exact at a mode's centre when the other mode is far: -log pi_0
+    assert nll[0].item() == pytest.approx(-np.log(0.25), abs=0.05)
+    assert nll[1].item() < nll[0].item() + 1.0
+    assert choose(modes, torch.tensor([0.1, 0.2499, 0.26, 0.99])).tolist() == [0, 0, 1, 1]
+    assert choose(modes, torch.tensor([0.1, 0.5]), greedy=True).tolist() == [1, 1]
+
+
+def test_prior_modes_loss_trains_the_modes_head_and_needs_modes():
+    cfg = dataclasses.replace(TINY.model, window=32, conv_kernel=7, prior_modes=3)
+    model = PDVAE(cfg)
+    motion, music = _batch(cfg)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    out = model(motion, music)
+    assert out.prior_modes.freq.shape == (2, 3, cfg.phase_channels) and out.prior_modes.logits.shape == (2, 3)
+    res = pdvae_loss(model, out, mask, dataclasses.replace(TINY.loss, prior_modes=1.0), step=0)
+    assert torch.isfinite(res.terms["prior_modes"])
+    model.zero_grad()
+    res.terms["prior_modes"].backward()
+    assert model.prior.modes.head.weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in model.encoder.parameters())  # the posterior is the target, detached
+    plain = PDVAE(dataclasses.replace(cfg, prior_modes=0))
+    assert plain.prior.modes is None
+    with pytest.raises(ValueError, match="prior_modes"):
+        pdvae_loss(plain, plain(motion, music), mask, dataclasses.replace(TINY.loss, prior_modes=1.0), step=0)
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny_checkpoint, small_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("modes") / "modes.ckpt"
+    report = fit_prior_modes(tiny_checkpoint, [small_dataset], out, modes=4, steps=300, progress=False)
+    return out, report
+
+
+def test_fit_modes_fits_only_the_head_and_beats_one_mode(fitted, tiny_checkpoint):
+    out, report = fitted
+    assert report["train_nll_all"] < report["train_error_one_mode"]  # the mixture explains the posteriors better
+    model, cfg, ckpt = load_checkpoint(out)
+    base, base_cfg, _ = load_checkpoint(tiny_checkpoint)
+    assert cfg.model == dataclasses.replace(base_cfg.model, prior_modes=4)
+    assert ckpt["troupe"]["prior_modes_fit"]["modes"] == 4
+    fitted_state, base_state = model.state_dict(), base.state_dict()
+    assert set(fitted_state) - set(base_state) == {"prior.modes.head.weight", "prior.modes.head.bias"}
+    assert all(torch.equal(base_state[k], fitted_state[k]) for k in base_state)
+    assert model.prior.modes.head.weight.abs().sum() > 0  # moved off its zero start
+
+
+def test_a_model_with_modes_gives_dancers_their_own_frequencies_and_stays_seeded(fitted, tmp_path):
+    out, _ = fitted
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 6.0, seed=5), song)
+    gen = DanceGenerator.from_checkpoint(out)
+    a = gen.generate(song, dancers=6, seed=3, foot_lock=False, beat_snap=False)
+    b = gen.generate(song, dancers=6, seed=3, foot_lock=False, beat_snap=False)
+    np.testing.assert_array_equal(a.joints, b.joints)
+    model = gen.model
+    feats = torch.from_numpy(np.ascontiguousarray(audio.music_features(song).features[:model.cfg.window], dtype=np.float32))
+    prior, modes, _, _ = model.music_context(feats[None])
+    k = choose(modes.index(0), torch.rand(64, generator=torch.Generator().manual_seed(0)))
+    assert len(set(k.tolist())) > 1 and len({tuple(f.tolist()) for f in modes.freq[0][k]}) > 1  # dancers differ
+    assert set(choose(modes.index(0), torch.rand(8), greedy=True).tolist()) == {int(modes.logits[0].argmax())}
+
+
+def test_fit_modes_command_refuses_bad_input_without_writing(fitted, small_dataset, tmp_path, capsys):
+    out, _ = fitted
+    before = out.read_bytes()
+    code, _, err = run_cli(["fit-modes", "--checkpoint", str(out), "--data", str(small_dataset), "--out",
+                            str(tmp_path / "again.ckpt"), "--steps", "5", "--quiet"], capsys)
+    assert code == 2 and "already has 4 prior modes" in err
+    assert_one_line_error(err)
+    code, _, err = run_cli(["fit-modes", "--checkpoint", str(out), "--data", str(small_dataset), "--out", str(out),
+                            "--steps", "5", "--quiet"], capsys)
+    assert code == 2 and out.read_bytes() == before
+    assert_one_line_error(err)
+    code, _, err = run_cli(["fit-modes", "--checkpoint", str(out), "--data", str(tmp_path), "--out",
+                            str(tmp_path / "x.ckpt"), "--modes", "1", "--quiet"], capsys)
+    assert code == 2 and "at least 2" in err and not (tmp_path / "x.ckpt").exists()
+
+
+def test_fit_modes_names_a_folder_that_is_no_dataset(tiny_checkpoint, tmp_path):
+    with pytest.raises(TroupeError, match="motions_smpl"):
+        fit_prior_modes(tiny_checkpoint, [tmp_path], tmp_path / "y.ckpt", progress=False)
+    assert not (tmp_path / "y.ckpt").exists()
