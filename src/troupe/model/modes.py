@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from torch import nn
+
 #: std of the head's initial biases: K distinct starting points, so the modes can separate
 INIT_SPREAD = 0.05
 
@@ -38,8 +39,9 @@ class ModeParams:
 class PriorModes(nn.Module):
     """Pooled prior features (..., c) and the prior's F and B (..., d) -> :class:`ModeParams`.
 
-    Zero weights at the start: every mode is the prior's (F, B) plus a small constant, so a
-    trained model given the head continues as it was until the head is fitted.
+    Zero weights at the start: every mode is the prior's (F, B) plus a small constant (std
+    ``INIT_SPREAD``, in cycles per window and offset units), so a trained model given an unfitted
+    head dances nearly as it did, and the modes start apart.
     """
 
     def __init__(self, width: int, channels: int, modes: int, window: int):
