@@ -119,3 +119,19 @@ def test_fit_modes_names_a_folder_that_is_no_dataset(tiny_checkpoint, tmp_path):
     with pytest.raises(TroupeError, match="motions_smpl"):
         fit_prior_modes(tiny_checkpoint, [tmp_path], tmp_path / "y.ckpt", progress=False)
     assert not (tmp_path / "y.ckpt").exists()
+
+
+def test_sampling_a_model_with_modes_gives_dancers_the_modes_frequencies_and_offsets():
+    cfg = dataclasses.replace(TINY.model, window=32, conv_kernel=7, prior_modes=3)
+    model, plain = PDVAE(cfg).eval(), PDVAE(dataclasses.replace(cfg, prior_modes=0)).eval()
+    plain.load_state_dict(model.state_dict(), strict=False)
+    _, music = _batch(cfg)
+    with torch.no_grad():
+        model.prior.modes.head.bias.zero_()  # every mode is the prior's own F and B
+    seeded = lambda m: m.sample(music, 4, torch.Generator().manual_seed(1))  # noqa: E731
+    torch.testing.assert_close(seeded(model), seeded(plain))
+    with torch.no_grad():
+        model.prior.modes.head.bias.view(3, -1)[:, 1 + cfg.phase_channels:] = torch.tensor([[-2.0], [0.0], [2.0]])
+    a = seeded(model)
+    torch.testing.assert_close(a, seeded(model))
+    assert not torch.allclose(a, seeded(plain), atol=1e-4)

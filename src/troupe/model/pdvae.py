@@ -24,7 +24,7 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
-from troupe.model.modes import ModeParams
+from troupe.model.modes import ModeParams, choose
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -170,10 +170,15 @@ class PDVAE(nn.Module):
 
         The prior and the music keys/values run once per window; dancers are decoded in
         batches of at most ``batch`` so memory stays flat as the count grows.
+        With prior modes each dancer of each window draws its own mode (``scale`` 0: the likeliest).
         Returns raw canonical motion (b, num_dancers, t, motion_dim).
         """
-        prior, kv = self.prior_for(music)
+        prior, modes, kv, _ = self.music_context(music)
         z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
+        if modes is not None:
+            u = torch.rand(len(music), num_dancers, generator=generator)
+            k = torch.stack([choose(modes.index(b), u[b], greedy=scale == 0) for b in range(len(music))])  # (b, n)
+            z.freq, z.offset = (torch.take_along_dim(f, k[..., None], dim=1) for f in (modes.freq, modes.offset))
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
 
