@@ -52,39 +52,38 @@ def collect_targets(model, seqs, progress: bool = True) -> dict[str, torch.Tenso
     return {k: torch.cat(v) for k, v in rows.items()}
 
 
-def fit_head(head, targets: dict[str, torch.Tensor], window: int, steps: int = 2000, batch: int = 512,
-             lr: float = 3e-3, seed: int = 0, progress: bool = True) -> float:
-    """Fit a :class:`troupe.model.modes.PriorModes` head to collected targets in place with Adam;
-    returns the mean mixture negative log-likelihood of the last 100 steps."""
+def _nll(head, targets: dict[str, torch.Tensor], window: int) -> torch.Tensor:
+    """The head's mixture negative log-likelihood of each collected dancer-window (N,)."""
     from troupe.model.modes import mode_nll
 
+    modes = head(targets["summary"], targets["prior_freq"], targets["prior_offset"])  # fields (N, K[, d])
+    return mode_nll(modes, targets["freq"][:, None], targets["offset"][:, None], window)[:, 0]  # one dancer each
+
+
+def fit_head(head, targets: dict[str, torch.Tensor], window: int, steps: int = 2000, batch: int = 512,
+             lr: float = 3e-3, seed: int = 0, progress: bool = True) -> None:
+    """Fit a :class:`troupe.model.modes.PriorModes` head to collected targets in place with Adam."""
     g = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(head.parameters(), lr=lr)
     total = len(targets["summary"])
-    last = []
     for _ in tqdm(range(steps), desc="fitting modes", unit="step", disable=not progress):
         idx = torch.randint(0, total, (min(batch, total),), generator=g)
-        t = {k: v[idx] for k, v in targets.items()}
-        modes = head(t["summary"], t["prior_freq"], t["prior_offset"])
-        loss = mode_nll(modes, t["freq"][:, None], t["offset"][:, None], window).mean()
+        loss = _nll(head, {k: v[idx] for k, v in targets.items()}, window).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
-        last = (last + [loss.item()])[-100:]
-    return float(np.mean(last))
 
 
 @torch.no_grad()
 def mean_nll(head, targets: dict[str, torch.Tensor], window: int) -> tuple[float, float]:
     """The mixture's mean negative log-likelihood of ``targets`` and, for comparison, the mean
     error of the prior's own (F, B) (the one-mode prior, :func:`troupe.model.modes.mode_errors`)."""
-    from troupe.model.modes import ModeParams, mode_errors, mode_nll
+    from troupe.model.modes import ModeParams, mode_errors
 
     f, o = targets["prior_freq"], targets["prior_offset"]
-    nll = mode_nll(head(targets["summary"], f, o), targets["freq"][:, None], targets["offset"][:, None], window)
     one = ModeParams(torch.zeros(len(f), 1), f[:, None], o[:, None])
     err = mode_errors(one, targets["freq"][:, None], targets["offset"][:, None], window)
-    return float(nll.mean()), float(err.mean())
+    return float(_nll(head, targets, window).mean()), float(err.mean())
 
 
 def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | Path, modes: int = 16,
@@ -107,9 +106,10 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
     if cfg.model.prior_modes > 1:
         raise TroupeError(f"{checkpoint} already has {cfg.model.prior_modes} prior modes; fit them to the "
                           f"checkpoint they were added to")
-    torch.manual_seed(seed)
     cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes))
-    fitted = PDVAE(cfg.model)
+    with torch.random.fork_rng():  # the head's initial spread, seeded without touching the caller's generator
+        torch.manual_seed(seed)
+        fitted = PDVAE(cfg.model)
     missing, unexpected = fitted.load_state_dict(model.state_dict(), strict=False)
     if unexpected or any(not k.startswith("prior.modes.") for k in missing):
         raise TroupeError(f"{checkpoint}: weights do not match its own config")  # load_checkpoint checked it
@@ -119,9 +119,9 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
     targets = collect_targets(fitted, train, progress)
     head = fitted.prior.modes
     with torch.enable_grad():
-        train_nll = fit_head(head, targets, cfg.model.window, steps=steps, lr=lr, seed=seed, progress=progress)
+        fit_head(head, targets, cfg.model.window, steps=steps, lr=lr, seed=seed, progress=progress)
     report = {"modes": modes, "steps": steps, "lr": lr, "seed": seed, "dancer_windows": len(targets["summary"]),
-              "data": [str(d) for d in data], "train_nll": round(train_nll, 4)}
+              "data": [str(d) for d in data]}
     nll, one = mean_nll(head, targets, cfg.model.window)
     report.update(train_nll_all=round(nll, 4), train_error_one_mode=round(one, 4))
     try:

@@ -44,7 +44,7 @@ from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
-from troupe.model.modes import choose
+from troupe.model.modes import choose, pick
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
@@ -296,9 +296,8 @@ class DanceGenerator:
             prior = prior.index(0)  # (d,)
             if modes is not None and latents is None:  # each dancer's own F and B: (n, d)
                 modes = modes.index(0)
-                k = choose(modes, mode_u, greedy=temperature == 0)
-                prior = PhaseParams(prior.amp, modes.freq[k], modes.offset[k], prior.shift, prior.amp_log_std,
-                                    prior.shift_log_std)
+                freq, offset = pick(modes, choose(modes, mode_u, greedy=temperature == 0))
+                prior = PhaseParams(prior.amp, freq, offset, prior.shift, prior.amp_log_std, prior.shift_log_std)
             if latents is not None:  # given phase parameters (encode) instead of prior samples
                 z = latents[wi]
             else:

@@ -84,8 +84,8 @@ def mode_nll(modes: ModeParams, freq: torch.Tensor, offset: torch.Tensor, window
 
 
 def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Tensor:
-    """Each dancer's mode: fields (K[, d]) of one window and uniforms ``u`` (n,) in [0, 1) -> mode
-    indices (n,): the mode whose share of the cumulative mode weights holds ``u``.
+    """Each dancer's mode: fields (..., K[, d]) and uniforms ``u`` (..., n) in [0, 1) -> mode
+    indices (..., n): the mode whose share of the cumulative mode weights holds ``u``.
 
     ``greedy`` gives every dancer the most likely mode. Generation draws ``u`` once per dancer
     and chooses again in every window, so a dancer keeps to the same part of the mixture as the
@@ -94,6 +94,11 @@ def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Te
     the same variation in every window.
     """
     if greedy:
-        return modes.logits.argmax().expand(len(u))
-    cdf = torch.cumsum(torch.softmax(modes.logits.float(), -1), 0)
-    return torch.searchsorted(cdf, u.to(cdf.dtype).contiguous()).clamp_max(len(cdf) - 1)
+        return modes.logits.argmax(-1, keepdim=True).expand(u.shape)
+    cdf = torch.cumsum(torch.softmax(modes.logits.float(), -1), -1)
+    return torch.searchsorted(cdf.contiguous(), u.to(cdf.dtype).contiguous()).clamp_max(cdf.shape[-1] - 1)
+
+
+def pick(modes: ModeParams, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The frequencies and offsets (..., n, d) of modes ``k`` (..., n) (:func:`choose`)."""
+    return tuple(torch.take_along_dim(f, k[..., None], dim=-2) for f in (modes.freq, modes.offset))

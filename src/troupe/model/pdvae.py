@@ -24,7 +24,7 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
-from troupe.model.modes import ModeParams, choose
+from troupe.model.modes import ModeParams, choose, pick
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -177,8 +177,7 @@ class PDVAE(nn.Module):
         z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
         if modes is not None:
             u = torch.rand(len(music), num_dancers, generator=generator)
-            k = torch.stack([choose(modes.index(b), u[b], greedy=scale == 0) for b in range(len(music))])  # (b, n)
-            z.freq, z.offset = (torch.take_along_dim(f, k[..., None], dim=1) for f in (modes.freq, modes.offset))
+            z.freq, z.offset = pick(modes, choose(modes, u, greedy=scale == 0))
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
 
