@@ -15,7 +15,7 @@ from troupe.errors import TroupeError
 from troupe.fit_modes import fit_prior_modes
 from troupe.generate import DanceGenerator
 from troupe.model.losses import pdvae_loss
-from troupe.model.modes import ModeParams, choose, mode_errors, mode_nll
+from troupe.model.modes import ModeParams, PriorBank, choose, mode_errors, mode_nll
 from troupe.model.pdvae import PDVAE
 from test_model import _batch
 
@@ -83,14 +83,20 @@ def test_fit_modes_fits_only_the_head_and_beats_one_mode(fitted, tiny_checkpoint
     assert model.prior.modes.head.weight.abs().sum() > 0  # moved off its zero start
 
 
+def _seeded_dance(checkpoint, folder, dancers: int):
+    """A 6 s house track written to ``folder``, and a dance of it generated twice with one seed:
+    -> (song path, generator, the dance), after checking that both runs are identical."""
+    song = folder / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 6.0, seed=5), song)
+    gen = DanceGenerator.from_checkpoint(checkpoint)
+    a, b = (gen.generate(song, dancers=dancers, seed=3, foot_lock=False, beat_snap=False) for _ in range(2))
+    np.testing.assert_array_equal(a.joints, b.joints)
+    return song, gen, a
+
+
 def test_a_model_with_modes_gives_dancers_their_own_frequencies_and_stays_seeded(fitted, tmp_path):
     out, _ = fitted
-    song = tmp_path / "song.wav"
-    music_synth.write_wav(music_synth.synthesize("house", 6.0, seed=5), song)
-    gen = DanceGenerator.from_checkpoint(out)
-    a = gen.generate(song, dancers=6, seed=3, foot_lock=False, beat_snap=False)
-    b = gen.generate(song, dancers=6, seed=3, foot_lock=False, beat_snap=False)
-    np.testing.assert_array_equal(a.joints, b.joints)
+    song, gen, _ = _seeded_dance(out, tmp_path, 6)
     model = gen.model
     feats = torch.from_numpy(np.ascontiguousarray(audio.music_features(song).features[:model.cfg.window], dtype=np.float32))
     prior, modes, _, _ = model.music_context(feats[None])
@@ -135,3 +141,43 @@ def test_sampling_a_model_with_modes_gives_dancers_the_modes_frequencies_and_off
     a = seeded(model)
     torch.testing.assert_close(a, seeded(model))
     assert not torch.allclose(a, seeded(plain), atol=1e-4)
+
+
+def test_a_bank_offers_the_rows_whose_music_is_nearest_nearest_first():
+    bank = PriorBank(width=2, channels=3, rows=4, modes=2)
+    keys = torch.tensor([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    freq = torch.arange(12.0).view(4, 3) / 100
+    offset = -torch.arange(12.0).view(4, 3)
+    bank.fill(keys, freq, offset)
+    modes = bank(torch.tensor([[0.9, 0.1], [0.1, 9.0]]), None, None)  # two windows' pooled features
+    assert modes.logits.shape == (2, 2) and torch.equal(modes.logits, torch.zeros(2, 2))
+    torch.testing.assert_close(modes.freq[0], freq[[1, 0]])  # row 1 nearest, then row 0
+    torch.testing.assert_close(modes.offset[1], offset[[3, 0]])
+    assert choose(modes, torch.tensor([[0.2, 0.7], [0.2, 0.7]])).tolist() == [[0, 1], [0, 1]]
+    with pytest.raises(ValueError, match="holds"):
+        bank.fill(keys[:3], freq[:3], offset[:3])
+
+
+def test_fit_modes_bank_stores_the_training_posteriors_and_generates(tiny_checkpoint, small_dataset, tmp_path):
+    out = tmp_path / "bank.ckpt"
+    report = fit_prior_modes(tiny_checkpoint, [small_dataset], out, modes=3, progress=False, bank=True)
+    model, cfg, ckpt = load_checkpoint(out)
+    base, base_cfg, _ = load_checkpoint(tiny_checkpoint)
+    rows = report["dancer_windows"]
+    assert cfg.model == dataclasses.replace(base_cfg.model, prior_modes=3, prior_bank=rows)
+    assert ckpt["troupe"]["prior_modes_fit"]["bank"] and "train_nll_all" not in report
+    assert model.prior.modes.freq.shape == (rows, cfg.model.phase_channels)
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in base.state_dict().items())
+    # the stored rows are the encoder's posterior means of the training windows
+    from troupe.data import gdance
+    from troupe.fit_modes import collect_targets
+    train = gdance.load_split(small_dataset, "train", fps=cfg.model.fps, min_frames=cfg.model.window, progress=False)
+    targets = collect_targets(base.eval(), train, progress=False)
+    torch.testing.assert_close(model.prior.modes.freq, targets["freq"], atol=1e-4, rtol=1e-3)  # fp16 on disk or not
+    song, _, a = _seeded_dance(out, tmp_path, 5)
+    plain = DanceGenerator.from_checkpoint(tiny_checkpoint).generate(song, dancers=5, seed=3, foot_lock=False,
+                                                                      beat_snap=False)
+    assert not np.allclose(a.joints, plain.joints, atol=1e-3)
+    with pytest.raises(TroupeError, match="prior_bank"):
+        from troupe.train import train
+        train(small_dataset, tmp_path / "run", cfg)

@@ -51,6 +51,10 @@ class ModelConfig:
       ``loss.prior_modes``). Measured on the shipped model with 16 modes (checkpoints/README.md):
       mixed, so not shipped: the held-out set's FID_k and GMR improve, its FID_g and foot
       contact and the validation split's FID_k get worse.
+    * ``prior_bank``: M > 0 draws the K = ``prior_modes`` candidates from a memory of M training
+      dancer-windows instead of a head: the posterior F and B of the K whose music is nearest
+      (:class:`troupe.model.modes.PriorBank`). Filled by ``troupe fit-modes --bank``; a model
+      with a bank is not trained further (its rows are its encoder's posteriors).
     """
 
     width: int = 512
@@ -74,6 +78,7 @@ class ModelConfig:
     beat_phase: bool = False
     global_music: bool = False
     prior_modes: int = 0
+    prior_bank: int = 0
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,10 @@ rest of the model stays as it is, so this is minutes of CPU, not a training run:
 window is encoded once (the posterior means, as :meth:`troupe.generate.DanceGenerator.encode`
 gives them), and the head alone is fitted to those targets with Adam. The result is a new
 checkpoint with ``model.prior_modes`` set; ``troupe generate --checkpoint`` reads it.
+
+With ``--bank`` nothing is fitted: the collected posteriors themselves are stored in the model
+(:class:`troupe.model.modes.PriorBank`, ``model.prior_bank`` rows), and each window's candidates
+are the ``--modes`` training dancer-windows whose music is nearest.
 """
 
 from __future__ import annotations
@@ -88,9 +92,11 @@ def mean_nll(head, targets: dict[str, torch.Tensor], window: int) -> tuple[float
 
 def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | Path, modes: int = 16,
                     steps: int = 2000, lr: float = 3e-3, seed: int = 0, overwrite: bool = False,
-                    progress: bool = True) -> dict:
+                    progress: bool = True, bank: bool = False) -> dict:
     """Fit ``modes`` prior modes to ``checkpoint`` on the train splits of ``data`` (and report
     on the first one's validation split, if it has one); write the model with them to ``out``.
+    With ``bank`` store the train splits' posteriors instead (``steps`` and ``lr`` unused) and
+    report the validation split only (a training row would find itself).
 
     Returns the fit's figures (also stored in the checkpoint's ``prior_modes_fit``).
     """
@@ -106,7 +112,11 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
     if cfg.model.prior_modes > 1:
         raise TroupeError(f"{checkpoint} already has {cfg.model.prior_modes} prior modes; fit them to the "
                           f"checkpoint they were added to")
-    cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes))
+    train = [s for root in data for s in gdance.load_split(root, "train", fps=cfg.model.fps,
+                                                           min_frames=cfg.model.window, progress=progress)]
+    targets = collect_targets(model.eval(), train, progress)  # the encoder's and the prior's, unchanged by modes
+    rows = len(targets["summary"])
+    cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes, prior_bank=rows if bank else 0))
     with torch.random.fork_rng():  # the head's initial spread, seeded without touching the caller's generator
         torch.manual_seed(seed)
         fitted = PDVAE(cfg.model)
@@ -114,16 +124,16 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
     if unexpected or any(not k.startswith("prior.modes.") for k in missing):
         raise TroupeError(f"{checkpoint}: weights do not match its own config")  # load_checkpoint checked it
     fitted.eval()
-    train = [s for root in data for s in gdance.load_split(root, "train", fps=cfg.model.fps,
-                                                           min_frames=cfg.model.window, progress=progress)]
-    targets = collect_targets(fitted, train, progress)
     head = fitted.prior.modes
-    with torch.enable_grad():
-        fit_head(head, targets, cfg.model.window, steps=steps, lr=lr, seed=seed, progress=progress)
-    report = {"modes": modes, "steps": steps, "lr": lr, "seed": seed, "dancer_windows": len(targets["summary"]),
-              "data": [str(d) for d in data]}
-    nll, one = mean_nll(head, targets, cfg.model.window)
-    report.update(train_nll_all=round(nll, 4), train_error_one_mode=round(one, 4))
+    report = {"modes": modes, "seed": seed, "dancer_windows": rows, "data": [str(d) for d in data]}
+    if bank:
+        head.fill(targets["summary"], targets["freq"], targets["offset"])
+        report.update(bank=True)
+    else:
+        with torch.enable_grad():
+            fit_head(head, targets, cfg.model.window, steps=steps, lr=lr, seed=seed, progress=progress)
+        nll, one = mean_nll(head, targets, cfg.model.window)
+        report.update(steps=steps, lr=lr, train_nll_all=round(nll, 4), train_error_one_mode=round(one, 4))
     try:
         val = gdance.load_split(data[0], cfg.data.val_split, fps=cfg.model.fps, min_frames=cfg.model.window,
                                 progress=False)
@@ -149,11 +159,16 @@ def cmd_fit_modes(args: argparse.Namespace) -> None:
 
     ckpt = args.checkpoint or shipped_checkpoint()
     r = fit_prior_modes(ckpt, args.data, args.out, modes=args.modes, steps=args.steps, lr=args.lr, seed=args.seed,
-                        overwrite=args.overwrite, progress=not args.quiet)
-    line = (f"fitted {r['modes']} prior modes on {r['dancer_windows']} dancer-windows: mixture NLL "
-            f"{r['train_nll_all']:.2f} (one mode's error {r['train_error_one_mode']:.2f})")
-    if "val_nll" in r:
-        line += f"; validation {r['val_nll']:.2f} ({r['val_error_one_mode']:.2f})"
+                        overwrite=args.overwrite, progress=not args.quiet, bank=args.bank)
+    if args.bank:
+        line = f"stored {r['dancer_windows']} dancer-windows, {r['modes']} nearest per window"
+        if "val_nll" in r:
+            line += f": validation NLL {r['val_nll']:.2f} (one mode's error {r['val_error_one_mode']:.2f})"
+    else:
+        line = (f"fitted {r['modes']} prior modes on {r['dancer_windows']} dancer-windows: mixture NLL "
+                f"{r['train_nll_all']:.2f} (one mode's error {r['train_error_one_mode']:.2f})")
+        if "val_nll" in r:
+            line += f"; validation {r['val_nll']:.2f} ({r['val_error_one_mode']:.2f})"
     print(line)
     print(f"wrote {args.out}")
 
@@ -165,7 +180,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, action="append",
                    help="dataset folder whose train split is used (repeatable; the first's val split is reported)")
     p.add_argument("--out", required=True, help="the checkpoint to write (the model with its modes)")
-    p.add_argument("--modes", type=positive_int, default=16, help="number of modes K (default 16)")
+    p.add_argument("--modes", type=positive_int, default=16,
+                   help="number of modes K (default 16); with --bank, the nearest dancer-windows per window")
+    p.add_argument("--bank", action="store_true",
+                   help="store the training dancers' posterior frequencies and offsets instead of fitting a head; "
+                        "each window's modes are the --modes whose music is nearest")
     p.add_argument("--steps", type=positive_int, default=2000, help="Adam steps of 512 dancer-windows (default 2000)")
     p.add_argument("--lr", type=positive_float, default=3e-3, help="Adam learning rate (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

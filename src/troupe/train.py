@@ -251,6 +251,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         check_parts(cfg.optim.train_only)
     except ValueError as exc:
         raise TroupeError(f"optim.train_only: {exc}") from None
+    if cfg.model.prior_bank > 0:
+        raise TroupeError("model.prior_bank: a bank holds a trained model's posteriors (troupe fit-modes --bank); "
+                          "train without it")
     if init is not None and resume:
         raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
     primary = is_primary_process()

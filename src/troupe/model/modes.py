@@ -5,7 +5,9 @@ every dancer of the group shares them (only the amplitudes A and phase shifts S 
 But the dancers of one real group do differ in F and B: mirrored, scaled, half a move apart.
 With ``ModelConfig.prior_modes`` = K > 1 a linear head on the prior's pooled features proposes
 K candidate (F, B) sets around the prior's own and how likely each is; each dancer takes one.
-Off (K <= 1) the prior is the paper's.
+With ``ModelConfig.prior_bank`` = M > 0 the K candidates are instead real dancers' (F, B): the
+encoder's posteriors of M training dancer-windows, of which the K whose windows' music is nearest
+(:class:`PriorBank`), equally likely. Off (K <= 1) the prior is the paper's.
 
 Legend: ``...`` batch dims (windows), ``K`` modes, ``d`` phase channels, ``n`` dancers.
 F is in cycles per frame (the head's output is in cycles per window), B in the latent's units.
@@ -58,6 +60,51 @@ class PriorModes(nn.Module):
         out = self.head(summary.float()).view(*summary.shape[:-1], self.modes, 1 + 2 * d)
         return ModeParams(logits=out[..., 0], freq=freq.unsqueeze(-2) + out[..., 1:1 + d] / self.window,
                           offset=offset.unsqueeze(-2) + out[..., 1 + d:])
+
+
+class PriorBank(nn.Module):
+    """A memory of M training dancer-windows: pooled prior features -> the K nearest rows' (F, B).
+
+    Buffers (filled by ``troupe fit-modes --bank``; zeros until then): ``keys`` (M, c), the
+    windows' pooled prior features standardised by ``key_mean`` and ``key_std`` (c); ``freq`` and
+    ``offset`` (M, d), each dancer's posterior mean F (cycles per frame) and B. Distances are
+    Euclidean between standardised features; every one of the K nearest is equally likely, listed
+    nearest first, so a dancer's uniform draw (:func:`choose`) keeps it at the same rank of
+    nearness from window to window.
+    """
+
+    def __init__(self, width: int, channels: int, rows: int, modes: int):
+        super().__init__()
+        self.modes = modes
+        self.register_buffer("keys", torch.zeros(rows, width))
+        self.register_buffer("key_mean", torch.zeros(width))
+        self.register_buffer("key_std", torch.ones(width))
+        self.register_buffer("freq", torch.zeros(rows, channels))
+        self.register_buffer("offset", torch.zeros(rows, channels))
+
+    @torch.no_grad()
+    def fill(self, summary: torch.Tensor, freq: torch.Tensor, offset: torch.Tensor) -> None:
+        """Store M rows: pooled features (M, c), posterior F and B (M, d)."""
+        if summary.shape != self.keys.shape or freq.shape != self.freq.shape or offset.shape != self.offset.shape:
+            raise ValueError(f"the bank holds {tuple(self.keys.shape)} keys and {tuple(self.freq.shape)} "
+                             f"frequencies and offsets, got {tuple(summary.shape)}, {tuple(freq.shape)} "
+                             f"and {tuple(offset.shape)}")
+        mean, std = summary.mean(0), summary.std(0).clamp_min(1e-6)
+        self.key_mean.copy_(mean)
+        self.key_std.copy_(std)
+        self.keys.copy_((summary - mean) / std)
+        self.freq.copy_(freq)
+        self.offset.copy_(offset)
+
+    def forward(self, summary: torch.Tensor, freq: torch.Tensor, offset: torch.Tensor) -> ModeParams:
+        """Pooled features (..., c) -> the K nearest rows as :class:`ModeParams` (..., K[, d]).
+        ``freq`` and ``offset`` (the prior's own) are not used; the signature is :class:`PriorModes`'."""
+        q = (summary.float() - self.key_mean.float()) / self.key_std.float()
+        keys = self.keys.float()
+        dist = (q.pow(2).sum(-1, keepdim=True) - 2 * q @ keys.T + keys.pow(2).sum(-1))  # (..., M), squared
+        idx = dist.topk(min(self.modes, len(keys)), dim=-1, largest=False).indices  # nearest first
+        return ModeParams(logits=torch.zeros(idx.shape, device=summary.device),
+                          freq=self.freq.float()[idx], offset=self.offset.float()[idx])
 
 
 def mode_errors(modes: ModeParams, freq: torch.Tensor, offset: torch.Tensor, window: int) -> torch.Tensor:

@@ -1,6 +1,7 @@
 """Conditional prior p(z | music): Transformer encoder (self-attention) over the music, the same
 temporal convolutions and phase / spread heads as the encoder; with ``prior_modes`` > 1 also a
-mixture of per-dancer frequency / offset candidates (:mod:`troupe.model.modes`).
+mixture of per-dancer frequency / offset candidates (:mod:`troupe.model.modes`): a fitted head's or,
+with ``prior_bank``, the nearest training dancers'.
 
 Legend: ``b`` tracks, ``t`` frames, ``c`` width, ``d`` phase channels.
 """
@@ -12,7 +13,7 @@ from torch import nn
 
 from troupe.config import ModelConfig
 from troupe.model.layers import EncoderBlock, TemporalConv
-from troupe.model.modes import ModeParams, PriorModes
+from troupe.model.modes import ModeParams, PriorBank, PriorModes
 from troupe.model.phase import PhaseLayer, PhaseParams
 
 
@@ -23,8 +24,12 @@ class Prior(nn.Module):
         self.norm = nn.LayerNorm(cfg.width)
         self.conv = TemporalConv(cfg.width, cfg.phase_channels, cfg.conv_kernel)
         self.phase = PhaseLayer(cfg.phase_channels, cfg.window, cfg.width, cfg.siren_hidden, cfg.siren_omega)
-        self.modes = (PriorModes(cfg.width, cfg.phase_channels, cfg.prior_modes, cfg.window)
-                      if cfg.prior_modes > 1 else None)
+        if cfg.prior_modes <= 1:
+            self.modes = None
+        elif cfg.prior_bank > 0:
+            self.modes = PriorBank(cfg.width, cfg.phase_channels, cfg.prior_bank, cfg.prior_modes)
+        else:
+            self.modes = PriorModes(cfg.width, cfg.phase_channels, cfg.prior_modes, cfg.window)
 
     def forward(self, music: torch.Tensor) -> PhaseParams:
         """Embedded music (b, t, c) -> p(z | music) with fields (b, d). Runs once per window."""
