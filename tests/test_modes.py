@@ -15,7 +15,7 @@ from troupe.errors import TroupeError
 from troupe.fit_modes import fit_prior_modes
 from troupe.generate import DanceGenerator
 from troupe.model.losses import pdvae_loss
-from troupe.model.modes import ModeParams, PriorBank, choose, mode_errors, mode_nll
+from troupe.model.modes import ModeParams, PriorBank, choose, dancer_draws, mode_errors, mode_nll
 from troupe.model.pdvae import PDVAE
 from test_model import _batch
 
@@ -154,6 +154,10 @@ def test_a_bank_offers_the_rows_whose_music_is_nearest_nearest_first():
     torch.testing.assert_close(modes.freq[0], freq[[1, 0]])  # row 1 nearest, then row 0
     torch.testing.assert_close(modes.offset[1], offset[[3, 0]])
     assert choose(modes, torch.tensor([[0.2, 0.7], [0.2, 0.7]])).tolist() == [[0, 1], [0, 1]]
+    # a bank's dancers take the nearest rows in turn; a head's draw at random
+    assert choose(modes, dancer_draws((2, 5), 2, bank=True)).tolist() == [[0, 1, 0, 1, 0]] * 2
+    u = dancer_draws((4000,), 2, bank=False, generator=torch.Generator().manual_seed(0))
+    assert 0.45 < u.mean() < 0.55 and len(set(choose(modes.index(0), u).tolist())) == 2
     with pytest.raises(ValueError, match="holds"):
         bank.fill(keys[:3], freq[:3], offset[:3])
 

@@ -53,8 +53,10 @@ class ModelConfig:
       contact and the validation split's FID_k get worse.
     * ``prior_bank``: M > 0 draws the K = ``prior_modes`` candidates from a memory of M training
       dancer-windows instead of a head: the posterior F and B of the K whose music is nearest
-      (:class:`troupe.model.modes.PriorBank`). Filled by ``troupe fit-modes --bank``; a model
-      with a bank is not trained further (its rows are its encoder's posteriors).
+      (:class:`troupe.model.modes.PriorBank`); dancer i takes the (i mod K)-th nearest. Filled by
+      ``troupe fit-modes --bank``; a model with a bank is not trained further (its rows are its
+      encoder's posteriors). Measured on the shipped model (checkpoints/README.md): better than
+      the paper's prior on one 40-group held-out set, worse on a fresh one, so not shipped.
     """
 
     width: int = 512

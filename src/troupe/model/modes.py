@@ -69,8 +69,8 @@ class PriorBank(nn.Module):
     windows' pooled prior features standardised by ``key_mean`` and ``key_std`` (c); ``freq`` and
     ``offset`` (M, d), each dancer's posterior mean F (cycles per frame) and B. Distances are
     Euclidean between standardised features; every one of the K nearest is equally likely, listed
-    nearest first, so a dancer's uniform draw (:func:`choose`) keeps it at the same rank of
-    nearness from window to window.
+    nearest first (a window's dancers side by side: they share its features), and each dancer
+    keeps its rank of nearness from window to window (:func:`dancer_draws`).
     """
 
     def __init__(self, width: int, channels: int, rows: int, modes: int):
@@ -144,6 +144,22 @@ def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Te
         return modes.logits.argmax(-1, keepdim=True).expand(u.shape)
     cdf = torch.cumsum(torch.softmax(modes.logits.float(), -1), -1)
     return torch.searchsorted(cdf.contiguous(), u.to(cdf.dtype).contiguous()).clamp_max(cdf.shape[-1] - 1)
+
+
+def dancer_draws(shape: tuple[int, ...], modes: int, bank: bool,
+                 generator: torch.Generator | None = None) -> torch.Tensor:
+    """Each dancer's place in a mixture of ``modes`` candidates, for :func:`choose`: ``shape``
+    (..., n) in [0, 1), the last dim the dancers.
+
+    A fitted head's modes: uniform draws, so dancers take modes as likely as the weights say. A
+    bank's (:class:`PriorBank`, nearest first): dancer i takes the (i mod K)-th nearest row, so a
+    group takes the dancers of the nearest real group in turn, then the next group's, and its
+    dancers vary as a real group's do. Measured with a bank on the shipped model
+    (checkpoints/README.md): GMR and GMC both better than with uniform draws from the same bank.
+    """
+    if bank:
+        return ((torch.arange(shape[-1]) % modes + 0.5) / modes).expand(shape)
+    return torch.rand(shape, generator=generator)
 
 
 def pick(modes: ModeParams, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
