@@ -27,8 +27,9 @@ second dataset made by ``troupe data synth`` with another seed (``--heldout-grou
 from the training set). The test split's 10 groups give 45 dancers and 10 group vectors
 for 72-channel features, so its covariances are rank-deficient and its Frechet distances are
 dominated by a few channels that hardly vary among those groups (the floor, the train split
-scored against it, is in the thousands); 40 groups (about 200 dancers) give distances that rank
-methods as their kinetics differ.
+scored against it, is in the thousands). 120 groups (about 600 dancers) give distances that rank
+methods as their kinetics differ: three 40-group sets of different seeds put one model at FID_g 76,
+25 and 19 and GMR 22, 16 and 25 (checkpoints/README.md), more than models differ by.
 
 Every method that samples (the model, its ablation and both baselines) is scored with ``--seeds``
 sampling seeds (default 5, from ``--seed``): the tables give the mean and standard deviation over
@@ -41,7 +42,7 @@ The training set, for the floor and both baselines, is the train split of ``--da
 model saw. Writes JSON and a markdown table. Usage:
 
     python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--seed 0] [--seeds 5]
-        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 40] [--heldout-seed 7]
+        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 120] [--heldout-seed 7]
         --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
 
@@ -202,8 +203,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="first sampling seed (default 0)")
     parser.add_argument("--seeds", type=int, default=5,
                         help="sampling seeds per method: --seed, --seed + 1, ... (default 5); the scale rows use --seed")
-    parser.add_argument("--heldout-groups", type=int, default=40,
-                        help="groups of the held-out synthetic set (default 40; 0 leaves that table out)")
+    parser.add_argument("--heldout-groups", type=int, default=120,
+                        help="groups of the held-out synthetic set (default 120; 0 leaves that table out)")
     parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
     parser.add_argument("--out", default="benchmarks/results/quality.json")
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
