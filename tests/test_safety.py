@@ -283,6 +283,18 @@ def test_bvh_reader_on_cut_and_edited_files(bvh_text, cut, edits):
     check_bvh(" ".join(tokens))
 
 
+def test_bvh_huge_but_finite_root_position_is_refused_not_turned_into_inf(bvh_text):
+    """Found by the fuzz test above: 1e308 in a channel parses (finite in float64) but the root,
+    scaled and cast to float32, became inf."""
+    head, motion = bvh_text.split("Frame Time:", 1)
+    lines = motion.split("\n")
+    lines[1] = "1e308 " + lines[1].split(" ", 1)[1]  # frame 0's root x
+    bvh = bvh_reader.parse_bvh(head + "Frame Time:" + "\n".join(lines), "x.bvh")
+    with pytest.raises(TroupeError, match="corrupt") as err:
+        retargeting.retarget(bvh)
+    assert "\n" not in str(err.value)
+
+
 @pytest.mark.parametrize("edit", [("CHANNELS 6", "CHANNELS nan"), ("CHANNELS 6", "CHANNELS inf"),
                                   ("CHANNELS 6", "CHANNELS 6.5"), ("OFFSET 0.000000", "OFFSET nan")])
 def test_bvh_non_finite_or_fractional_header_numbers(bvh_text, edit):

@@ -24,6 +24,7 @@ Dimension legend: ``t`` frames, ``j`` joints.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass
 from importlib import resources
@@ -42,6 +43,9 @@ from troupe.errors import TroupeError
 BUILTIN_RIGS: tuple[str, ...] = ("smpl", "mixamo", "cmu", "generic")
 #: SMPL joints every rig map must resolve (legs for the scale, head for the up axis).
 REQUIRED_JOINTS: tuple[str, ...] = ("pelvis", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle", "head")
+#: The farthest (m) a retargeted root may be from the origin: beyond it the motion data is corrupt
+#: (1e308 in a channel would overflow float32 to inf), not a dance.
+MAX_ROOT_DISTANCE = 1e5
 #: Turns z-up coordinates into y-up ones (z -> y, -y forward -> +z forward).
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
@@ -302,7 +306,12 @@ def retarget(bvh: BVH, rig: str | Path = "auto", up: str = "auto") -> Retargeted
     local = world[:, parents].transpose(0, 1, 3, 2) @ world
     local[:, 0] = world[:, 0]
     poses = skeleton.matrix_to_axis_angle(torch.from_numpy(local)).numpy().reshape(t, -1)
-    root = (pos[:, mapping[0]] * scale).astype(np.float32)
+    root = pos[:, mapping[0]] * scale
+    reach = float(np.abs(root).max()) if np.isfinite(root).all() else math.inf
+    if reach > MAX_ROOT_DISTANCE or not np.isfinite(poses).all():
+        raise TroupeError(f"{bvh.source}: the root reaches {reach:.3g} m from the origin or a rotation is not finite "
+                          f"(at most {MAX_ROOT_DISTANCE:g} m): the motion data is corrupt")
+    root = root.astype(np.float32)
     return RetargetedMotion(smpl_poses=poses.astype(np.float32), root_trans=root, fps=bvh.fps, rig=chosen.name, up=up,
                             scale=float(scale), units=detect_units(bvh))
 
