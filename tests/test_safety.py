@@ -34,9 +34,12 @@ from troupe.export.bvh import write_bvh
 from troupe.start_positions import load_start_file
 from troupe.train import load_checkpoint
 
-# TROUPE_FUZZ_EXAMPLES=2000 turns these into a long fuzz run (benchmarks/fuzz.py tallies the outcomes).
-FUZZ = settings(max_examples=int(os.environ.get("TROUPE_FUZZ_EXAMPLES", "40")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                        HealthCheck.too_slow])
+# TROUPE_FUZZ_EXAMPLES=2000 turns these into a long fuzz run with fresh random inputs (benchmarks/fuzz.py
+# tallies the outcomes); without it the 40 inputs are the same every run, so a test run passes or fails
+# for what changed in the code, not for the inputs it drew (a found case gets its own regression test).
+_FUZZ_EXAMPLES = os.environ.get("TROUPE_FUZZ_EXAMPLES")
+FUZZ = settings(max_examples=int(_FUZZ_EXAMPLES or "40"), derandomize=_FUZZ_EXAMPLES is None, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 MAGICS = [b"", b"RIFF", b"RIFF\x24\x00\x00\x00WAVEfmt ", b"ID3\x03\x00", b"\xff\xfb", b"OggS", b"fLaC",
           b"\x80\x04", b"\x80\x02}q\x00", b"PK\x03\x04", b"HIERARCHY\nROOT "]
 
