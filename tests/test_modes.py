@@ -10,13 +10,14 @@ from cli_helpers import assert_one_line_error, run_cli
 from troupe import audio
 from troupe.checkpoint import load_checkpoint
 from troupe.config import preset
-from troupe.data import music_synth
+from troupe.data import gdance, music_synth
 from troupe.errors import TroupeError
-from troupe.fit_modes import fit_prior_modes
+from troupe.fit_modes import collect_targets, fit_prior_modes
 from troupe.generate import DanceGenerator
 from troupe.model.losses import pdvae_loss
 from troupe.model.modes import ModeParams, PriorBank, choose, dancer_draws, mode_errors, mode_nll
 from troupe.model.pdvae import PDVAE
+from troupe.train import train as train_run
 from test_model import _batch
 
 TINY = preset("tiny")
@@ -173,8 +174,6 @@ def test_fit_modes_bank_stores_the_training_posteriors_and_generates(tiny_checkp
     assert model.prior.modes.freq.shape == (rows, cfg.model.phase_channels)
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in base.state_dict().items())
     # the stored rows are the encoder's posterior means of the training windows
-    from troupe.data import gdance
-    from troupe.fit_modes import collect_targets
     train = gdance.load_split(small_dataset, "train", fps=cfg.model.fps, min_frames=cfg.model.window, progress=False)
     targets = collect_targets(base.eval(), train, progress=False)
     torch.testing.assert_close(model.prior.modes.freq, targets["freq"], atol=1e-4, rtol=1e-3)  # fp16 on disk or not
@@ -183,5 +182,4 @@ def test_fit_modes_bank_stores_the_training_posteriors_and_generates(tiny_checkp
                                                                       beat_snap=False)
     assert not np.allclose(a.joints, plain.joints, atol=1e-3)
     with pytest.raises(TroupeError, match="prior_bank"):
-        from troupe.train import train
-        train(small_dataset, tmp_path / "run", cfg)
+        train_run(small_dataset, tmp_path / "run", cfg)

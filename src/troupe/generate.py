@@ -44,7 +44,7 @@ from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
-from troupe.model.modes import choose, dancer_draws, pick
+from troupe.model.modes import choose, model_draws, pick
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
@@ -274,8 +274,7 @@ class DanceGenerator:
         eps_a = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
         eps_s = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
         # each dancer's place in the prior's mode mixture, kept for the whole dance (troupe.model.modes)
-        mode_u = (dancer_draws((n,), self.cfg.prior_modes, self.cfg.prior_bank > 0, g)
-                  if self.cfg.prior_modes > 1 else None)
+        mode_u = model_draws(self.cfg, (n,), g)
 
         spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
         rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)

@@ -100,9 +100,8 @@ class PriorBank(nn.Module):
         """Pooled features (..., c) -> the K nearest rows as :class:`ModeParams` (..., K[, d]).
         ``freq`` and ``offset`` (the prior's own) are not used; the signature is :class:`PriorModes`'."""
         q = (summary.float() - self.key_mean.float()) / self.key_std.float()
-        keys = self.keys.float()
-        dist = (q.pow(2).sum(-1, keepdim=True) - 2 * q @ keys.T + keys.pow(2).sum(-1))  # (..., M), squared
-        idx = dist.topk(min(self.modes, len(keys)), dim=-1, largest=False).indices  # nearest first
+        dist = torch.cdist(q.reshape(-1, q.shape[-1]), self.keys.float()).reshape(*q.shape[:-1], -1)  # (..., M)
+        idx = dist.topk(min(self.modes, len(self.keys)), dim=-1, largest=False).indices  # nearest first
         return ModeParams(logits=torch.zeros(idx.shape, device=summary.device),
                           freq=self.freq.float()[idx], offset=self.offset.float()[idx])
 
@@ -149,7 +148,8 @@ def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Te
 def dancer_draws(shape: tuple[int, ...], modes: int, bank: bool,
                  generator: torch.Generator | None = None) -> torch.Tensor:
     """Each dancer's place in a mixture of ``modes`` candidates, for :func:`choose`: ``shape``
-    (..., n) in [0, 1), the last dim the dancers.
+    (..., n) in [0, 1), the last dim the dancers (:func:`model_draws` reads ``modes`` and ``bank``
+    from a model's config).
 
     A fitted head's modes: uniform draws, so dancers take modes as likely as the weights say. A
     bank's (:class:`PriorBank`, nearest first): dancer i takes the (i mod K)-th nearest row, so a
@@ -160,6 +160,13 @@ def dancer_draws(shape: tuple[int, ...], modes: int, bank: bool,
     if bank:
         return ((torch.arange(shape[-1]) % modes + 0.5) / modes).expand(shape)
     return torch.rand(shape, generator=generator)
+
+
+def model_draws(cfg, shape: tuple[int, ...], generator: torch.Generator | None = None) -> torch.Tensor | None:
+    """:func:`dancer_draws` for a model of ``cfg`` (a ``ModelConfig``); None when it has no modes."""
+    if cfg.prior_modes <= 1:
+        return None
+    return dancer_draws(shape, cfg.prior_modes, cfg.prior_bank > 0, generator)
 
 
 def pick(modes: ModeParams, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -24,7 +24,7 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
-from troupe.model.modes import ModeParams, choose, dancer_draws, pick
+from troupe.model.modes import ModeParams, choose, model_draws, pick
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -176,7 +176,7 @@ class PDVAE(nn.Module):
         prior, modes, kv, _ = self.music_context(music)
         z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
         if modes is not None:
-            u = dancer_draws((len(music), num_dancers), self.cfg.prior_modes, self.cfg.prior_bank > 0, generator)
+            u = model_draws(self.cfg, (len(music), num_dancers), generator)
             z.freq, z.offset = pick(modes, choose(modes, u, greedy=scale == 0))
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
