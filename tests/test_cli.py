@@ -70,3 +70,11 @@ def test_argument_errors_exit_2(capsys):
         main(["data", "synth", "--out", "x", "--groups", "0"])
     assert info.value.code == 2
     assert "must be at least 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["1.5", "-0.2", "nan", "all"])
+def test_generate_refuses_a_unison_outside_zero_to_one(capsys, value):
+    with pytest.raises(SystemExit) as info:
+        main(["generate", "song.wav", "--dancers", "2", "--out", "x.npz", "--unison", value])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "argument --unison" in err.splitlines()[-1]

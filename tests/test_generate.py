@@ -3,13 +3,16 @@ import json
 import numpy as np
 import pytest
 import soundfile as sf
+import torch
 
 from troupe import audio, skeleton
 from troupe.choreography import Choreography
+from troupe.constants import DEFAULT_UNISON
 from troupe.cli import main
 from troupe.data import music_synth
 from troupe.errors import TroupeError
 from troupe.generate import DanceGenerator, blend_weights, colour_graph, resolve_collisions, window_starts
+from troupe.model.phase import unison_noise
 from troupe.start_positions import formation
 
 
@@ -317,13 +320,49 @@ def test_temperature_scales_the_spread_between_dancers(gen, song):
     assert cold[0].meta["temperature"] == 0.0 and "temperature" not in gen.generate(song, **kw).meta
 
     def spread(t):
-        poses = gen.generate(song, seed=2, temperature=t, **kw).smpl_poses[..., 3:]  # body, not facing
+        poses = gen.generate(song, seed=2, temperature=t, unison=0.0, **kw).smpl_poses[..., 3:]  # body, not facing
         return float(np.abs(poses - poses.mean(axis=0)).mean())
 
     assert spread(0.0) < 0.2 * spread(1.0) and spread(1.0) < spread(2.0)
     for bad in (-0.5, 3.5, float("nan")):
         with pytest.raises(TroupeError, match="--temperature"):
             gen.generate(song, dancers=2, temperature=bad)
+
+
+def test_unison_noise_keeps_each_draw_standard_and_correlates_the_dancers():
+    """Each dancer's draws stay N(0, 1); two dancers' correlate by ``unison``; 0 and 1 are the ends."""
+    g = torch.Generator().manual_seed(0)
+    own, common = torch.randn(20000, 2, 8, generator=g), torch.randn(20000, 1, 8, generator=g)
+    for u in (0.0, 0.3, 0.9, 1.0):
+        x = unison_noise(own, common, u)  # 20000 groups of 2 dancers
+        assert abs(float(x.std()) - 1.0) < 0.02
+        assert abs(float(torch.corrcoef(torch.stack((x[:, 0].flatten(), x[:, 1].flatten())))[0, 1]) - u) < 0.02
+    assert torch.equal(unison_noise(own, common, 0.0), own)
+    torch.testing.assert_close(unison_noise(own, common, 1.0), common.expand_as(own))
+
+
+def test_unison_makes_the_dancers_share_their_style(gen, song):
+    """unison 1 gives every dancer the same draw (the same body motion at temperature 1, unlike
+    independent draws) and the default lies between; the seed alone fixes the dance (not the
+    global generator). Out of [0, 1] is refused."""
+    kw = dict(dancers=4, duration=4.0, formation_name="line", precision="fp32", foot_lock=False, beat_snap=False)
+
+    def spread(**opts):
+        dance = gen.generate(song, seed=3, **kw, **opts)
+        poses = dance.smpl_poses[..., 3:]  # body, not facing
+        return float(np.abs(poses - poses.mean(axis=0)).mean()), dance
+
+    alone, free = spread(unison=0.0)
+    assert free.meta["unison"] == 0.0
+    together, _ = spread(unison=1.0)
+    default, dance = spread()
+    assert dance.meta["unison"] == DEFAULT_UNISON
+    assert together < 0.05 * alone and together < default < alone
+    torch.manual_seed(0)  # the global generator plays no part: the seed's own stream gives the same dance
+    np.testing.assert_array_equal(spread(unison=0.0)[1].joints, free.joints)
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(TroupeError, match="--unison"):
+            gen.generate(song, dancers=2, unison=bad)
 
 
 def test_the_shipped_model_redances_an_encoded_dance_closely(tmp_path, monkeypatch):

@@ -171,6 +171,7 @@ BAD_REQUESTS = [
     ("unknown formation", {"builtin": "house", "formation": "../../etc"}, None, 400, "unknown formation"),
     ("temperature too hot", {"builtin": "house", "temperature": "9"}, None, 400, "temperature must be between 0 and 3"),
     ("temperature not a number", {"builtin": "house", "temperature": "warm"}, None, 400, "temperature must be a number"),
+    ("unison above one", {"builtin": "house", "unison": "1.5"}, None, 400, "unison must be between 0 and 1"),
     ("not an audio extension", {}, {"music": ("evil.sh", b"rm -rf /")}, 400, "upload a wav"),
     ("path in the file name", {}, {"music": ("../../../../tmp/x.exe", b"MZ")}, 400, "upload a wav"),
     ("upload over the limit", {}, {"music": ("big.wav", bytes(3 * 2**20))}, 413, "larger than the limit"),

@@ -19,5 +19,12 @@ MAX_DANCERS = 10_000
 #: sampled phase shifts are noise.
 MAX_TEMPERATURE = 3.0
 
+#: How much of their sampled style a group's dancers share by default (``troupe generate
+#: --unison``): the correlation between two dancers' prior draws. The dancers of one training
+#: group share 90 % (amplitudes) and 74 % (phase shifts) of their posteriors' spread around the
+#: prior (the median intraclass correlation over the shipped model's training windows), and
+#: checkpoints/README.md gives what 0.9 measured against the paper's independent draws (0).
+DEFAULT_UNISON = 0.9
+
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000

@@ -39,14 +39,14 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, beat_snap, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
-from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+from troupe.constants import DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
 from troupe.model.modes import choose, model_draws, pick
 from troupe.model.pdvae import PDVAE, canonicalize
-from troupe.model.phase import PhaseParams, phase_features, wrap_cycles
+from troupe.model.phase import PhaseParams, phase_features, unison_noise, wrap_cycles
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -101,7 +101,7 @@ class DanceGenerator:
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
                  sway: bool = True, latents: list[PhaseParams] | None = None,
-                 temperature: float = 1.0) -> Choreography:
+                 temperature: float = 1.0, unison: float = DEFAULT_UNISON) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -135,6 +135,10 @@ class DanceGenerator:
                 varied dancers). Scales the noise of the amplitudes and phase shifts, the
                 parameters the prior draws; with prior modes (``ModelConfig.prior_modes``) each
                 dancer draws its mode at any temperature above 0, and at 0 takes the likeliest.
+            unison: how much of that noise the dancers share, in [0, 1]: the correlation between
+                any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
+                is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
+                group draws one style (a unison at any temperature).
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -145,6 +149,8 @@ class DanceGenerator:
         if not (isinstance(temperature, (int, float, np.floating)) and np.isfinite(temperature)
                 and 0 <= temperature <= MAX_TEMPERATURE):
             raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {temperature}")
+        if not (isinstance(unison, (int, float, np.floating)) and 0 <= unison <= 1):
+            raise TroupeError(f"--unison must be between 0 and 1, got {unison}")
         meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
         if isinstance(music, audio.MusicFeatures):
             feats = music
@@ -179,6 +185,7 @@ class DanceGenerator:
         meta.update(beat_snap=bool(beat_snap), sway=bool(sway))
         if temperature != 1.0:
             meta["temperature"] = float(temperature)
+        meta["unison"] = float(unison)
         if latents is not None:
             want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
             if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
@@ -187,7 +194,7 @@ class DanceGenerator:
             meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents,
-                                            float(temperature))
+                                            float(temperature), float(unison))
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
@@ -260,7 +267,8 @@ class DanceGenerator:
     def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
                bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
-               latents: list[PhaseParams] | None = None, temperature: float = 1.0):
+               latents: list[PhaseParams] | None = None, temperature: float = 1.0,
+               unison: float = DEFAULT_UNISON):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -271,10 +279,14 @@ class DanceGenerator:
         weights = blend_weights(starts, w)
         g = torch.Generator().manual_seed(int(seed))
         model_s, started = 0.0, time.perf_counter()
-        eps_a = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
-        eps_s = temperature * torch.randn(n, self.cfg.phase_channels, generator=g)
+        d = self.cfg.phase_channels
+        eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
         # each dancer's place in the prior's mode mixture, kept for the whole dance (troupe.model.modes)
         mode_u = model_draws(self.cfg, (n,), g)
+        if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
+            eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
+            eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
+        eps_a, eps_s = temperature * eps_a, temperature * eps_s
 
         spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
         rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)

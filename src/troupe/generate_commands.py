@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from troupe.cli import non_negative_float, positive_int, seconds
+from troupe.cli import non_negative_float, positive_int, seconds, unit_fraction
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
@@ -25,7 +25,8 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          max_dancers=args.max_dancers, max_seconds=args.max_seconds,
                          foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
                          every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
-                         sway=not args.no_sway, temperature=args.temperature)
+                         sway=not args.no_sway, temperature=args.temperature,
+                         unison=args.unison)
     dance.save(args.out, overwrite=args.overwrite)
     print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -80,7 +81,7 @@ def _every(text: str) -> float | str:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
-    from troupe.constants import MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+    from troupe.constants import DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
     from troupe.beat_snap import MAX_SHIFT_S
     from troupe.generate import DECODE_BATCH
     from troupe.precision import PRECISIONS
@@ -114,6 +115,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"spread of the dancers' sampled styles around the music's mean dance, as a multiple of "
                         f"the model's own (default 1; 0: every dancer the mean dance; above 1, at most "
                         f"{MAX_TEMPERATURE:g}: more varied)")
+    p.add_argument("--unison", type=unit_fraction, default=DEFAULT_UNISON, metavar="U",
+                   help=f"how much of their sampled style the dancers share: the correlation between two "
+                        f"dancers' draws (default {DEFAULT_UNISON:g}, as in the training groups; 0: independent "
+                        f"dancers, the paper's sampling; 1: the whole group one style)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where the CPU runs it natively, AVX512-BF16 or AMX)")

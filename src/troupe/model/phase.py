@@ -70,6 +70,21 @@ class PhaseParams:
 _FIELDS = ("amp", "freq", "offset", "shift", "amp_log_std", "shift_log_std")
 
 
+def unison_noise(own: torch.Tensor, common: torch.Tensor, unison: float) -> torch.Tensor:
+    """Dancers' standard normal draws (n, d) that share ``unison`` of their variance.
+
+    ``sqrt(unison) * common + sqrt(1 - unison) * own``: each row is still N(0, 1) per channel, so
+    every dancer alone is drawn exactly as the prior says, while any two dancers' draws now
+    correlate by ``unison`` (0: independent, the paper's sampling; 1: one draw for the group).
+
+    Args:
+        own: (n, d) each dancer's independent N(0, 1) draws.
+        common: (d,) the group's N(0, 1) draw.
+        unison: in [0, 1].
+    """
+    return math.sqrt(unison) * common + math.sqrt(1.0 - unison) * own
+
+
 def wrap_cycles(x: torch.Tensor) -> torch.Tensor:
     """Wrap phase differences (cycles) into [-0.5, 0.5)."""
     return torch.remainder(x + 0.5, 1.0) - 0.5

@@ -11,8 +11,8 @@ Routes:
 - ``GET /``: the page (upload, settings, progress, viewer, downloads).
 - ``GET /api/config``: limits, styles and formations the page offers.
 - ``POST /api/jobs``: multipart form (``music`` file or ``builtin`` style, ``dancers``,
-  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``temperature``, ``duration``) -> 202 ``{"id": ...}``; 400 /
-  413 ``{"error": ...}`` for bad input; 503 when the queue is full.
+  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``temperature``, ``unison``,
+  ``duration``) -> 202 ``{"id": ...}``; 400 / 413 ``{"error": ...}`` for bad input; 503 when the queue is full.
 - ``GET /api/jobs/{id}``: state, stage, progress, error, file kinds.
 - ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
   ``viewer`` (the page shown in the frame).
@@ -37,7 +37,7 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from starlette.datastructures import UploadFile
 
-from troupe.constants import MAX_TEMPERATURE
+from troupe.constants import DEFAULT_UNISON, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.serve.jobs import Job, JobQueue, QueueFull
 
@@ -190,6 +190,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
             params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int),
                       "seed": _form_number(form, "seed", 0, 0, 2**31 - 1, int),
                       "temperature": _form_number(form, "temperature", 1.0, 0.0, MAX_TEMPERATURE),
+                      "unison": _form_number(form, "unison", DEFAULT_UNISON, 0.0, 1.0),
                       "duration": _form_seconds(form, "duration", settings.max_seconds),
                       "formation": formation, "builtin": builtin or None}
             job = jobs.new_job(params)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from troupe.constants import DEFAULT_UNISON
 from troupe.errors import TroupeError
 from troupe.serve.jobs import Job
 
@@ -37,7 +38,7 @@ def run_job(job: Job, gen, settings) -> None:
     keys = load_keyframes(folder / p["keyframes"], p["dancers"]) if p.get("keyframes") else None
     try:
         dance = gen.generate(music, dancers=p["dancers"], seed=p["seed"], duration=p["duration"],
-                             temperature=p.get("temperature", 1.0),
+                             temperature=p.get("temperature", 1.0), unison=p.get("unison", DEFAULT_UNISON),
                              formation_name=p.get("formation"), start=start, keyframes=keys,
                              max_dancers=settings.max_dancers,
                              max_seconds=settings.max_seconds,
