@@ -58,6 +58,7 @@ import numpy as np
 
 from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
+from troupe.constants import DEFAULT_UNISON
 from troupe.data import gdance, synthetic
 from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
 from troupe.generate import DanceGenerator
@@ -130,21 +131,23 @@ def seeded_row(method: str, make, ref, seeds: list[int]) -> dict:
     return row
 
 
-def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bool = True):
+def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bool = True, **options):
     """The floor, the model (and, with ``ablation``, the model without beat snapping and sway) and
     both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features).
     Every method that samples (all but the floor and the posterior re-dance) is scored once per
-    seed of ``seeds``; the model's row counts in how many seeds it beats each baseline."""
+    seed of ``seeds``; the model's row counts in how many seeds it beats each baseline. ``options`` go
+    to the model's :meth:`DanceGenerator.generate` (e.g. ``unison=0.9``)."""
     ref = set_features(sequence_groups(test), scores=False, desc="reference", progress=False)
     floor = sequence_groups(train)
     rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
-    model = seeded_row("troupe (shipped model)", lambda s: model_groups(gen, test, seed=s), ref, seeds)
+    model = seeded_row("troupe (shipped model)", lambda s: model_groups(gen, test, seed=s, **options), ref, seeds)
     rows.append(model)
     rows.append({"method": "troupe, encoder posterior (a perfect prior)",
                  "metrics": compare(set_features(posterior_groups(gen, test), progress=False), ref)})
     if ablation:
         rows.append(seeded_row("troupe, no beat snap, no sway",
-                               lambda s: model_groups(gen, test, seed=s, beat_snap=False, sway=False), ref, seeds))
+                               lambda s: model_groups(gen, test, seed=s, beat_snap=False, sway=False, **options),
+                               ref, seeds))
     model["beats"] = {}
     for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
         for snap in (False, True):
@@ -206,6 +209,8 @@ def main() -> None:
     parser.add_argument("--heldout-groups", type=int, default=120,
                         help="groups of the held-out synthetic set (default 120; 0 leaves that table out)")
     parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
+    parser.add_argument("--unison", type=float, default=DEFAULT_UNISON,
+                        help=f"the model's --unison (default {DEFAULT_UNISON:g})")
     parser.add_argument("--out", default="benchmarks/results/quality.json")
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
     args = parser.parse_args()
@@ -217,24 +222,26 @@ def main() -> None:
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
     seeds = list(range(args.seed, args.seed + args.seeds))
-    rows, ref = method_rows(gen, train, test, seeds)
+    options = {"unison": args.unison}
+    rows, ref = method_rows(gen, train, test, seeds, **options)
     scale_rows = []
     for n in args.scale:
-        dances, rate = model_groups(gen, test[: args.scale_tracks], dancers=n, seed=args.seed)
+        dances, rate = model_groups(gen, test[: args.scale_tracks], dancers=n, seed=args.seed, **options)
         scale_rows.append({"method": f"troupe, {n} dancers", "dancers": n,
                            "metrics": compare(set_features(dances, progress=False), ref),
                            "dancer_frames_per_s": rate})
     heldout_rows = []
     if args.heldout_groups > 0:
         heldout = heldout_set(train_dirs, args.heldout_groups, args.heldout_seed)
-        heldout_rows = method_rows(gen, train, heldout, seeds, ablation=False)[0]
+        heldout_rows = method_rows(gen, train, heldout, seeds, ablation=False, **options)[0]
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
-              "checkpoint": gen.checkpoint_name, "test_groups": len(test), "train_groups": len(train), "seeds": seeds,
+              "checkpoint": gen.checkpoint_name, "unison": args.unison, "test_groups": len(test), "train_groups": len(train), "seeds": seeds,
               "rows": rows, "scale": scale_rows,
               "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
     source = " + ".join(f"{d} train" for d in train_dirs)
     table = (f"Training set of the floor and the baselines: {source} ({len(train)} groups).\n\n"
-             f"Sampled methods: mean ± standard deviation over seeds {seeds[0]}-{seeds[-1]}.\n\n"
+             f"Sampled methods: mean ± standard deviation over seeds {seeds[0]}-{seeds[-1]}; the model at "
+             f"--unison {args.unison:g}.\n\n"
              "## Quality on the synthetic test split\n\n" + markdown(rows) + "\n" + wins_line(rows)
              + "\n## Scale (model only, first {} test tracks)\n\n".format(args.scale_tracks) + markdown(scale_rows))
     if heldout_rows:

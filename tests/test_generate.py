@@ -343,8 +343,8 @@ def test_unison_noise_keeps_each_draw_standard_and_correlates_the_dancers():
 
 def test_unison_makes_the_dancers_share_their_style(gen, song):
     """unison 1 gives every dancer the same draw (the same body motion at temperature 1, unlike
-    independent draws) and the default lies between; the seed alone fixes the dance (not the
-    global generator). Out of [0, 1] is refused."""
+    independent draws) and 0.5 lies between; the seed alone fixes the dance (not the global
+    generator). Out of [0, 1] is refused."""
     kw = dict(dancers=4, duration=4.0, formation_name="line", precision="fp32", foot_lock=False, beat_snap=False)
 
     def spread(**opts):
@@ -355,9 +355,9 @@ def test_unison_makes_the_dancers_share_their_style(gen, song):
     alone, free = spread(unison=0.0)
     assert free.meta["unison"] == 0.0
     together, _ = spread(unison=1.0)
-    default, dance = spread()
-    assert dance.meta["unison"] == DEFAULT_UNISON
-    assert together < 0.05 * alone and together < default < alone
+    between, _ = spread(unison=0.5)
+    assert gen.generate(song, seed=3, **kw).meta["unison"] == DEFAULT_UNISON
+    assert together < 0.05 * alone and together < between < alone
     torch.manual_seed(0)  # the global generator plays no part: the seed's own stream gives the same dance
     np.testing.assert_array_equal(spread(unison=0.0)[1].joints, free.joints)
     for bad in (-0.1, 1.5, float("nan")):

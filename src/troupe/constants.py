@@ -20,11 +20,10 @@ MAX_DANCERS = 10_000
 MAX_TEMPERATURE = 3.0
 
 #: How much of their sampled style a group's dancers share by default (``troupe generate
-#: --unison``): the correlation between two dancers' prior draws. The dancers of one training
-#: group share 90 % (amplitudes) and 74 % (phase shifts) of their posteriors' spread around the
-#: prior (the median intraclass correlation over the shipped model's training windows), and
-#: checkpoints/README.md gives what 0.9 measured against the paper's independent draws (0).
-DEFAULT_UNISON = 0.9
+#: --unison``): the correlation between two dancers' prior draws. 0, the paper's independent
+#: draws: 0.9, what the training groups' posteriors show, brings GMC to the data's but costs FID_k
+#: on the benchmark's test split (checkpoints/README.md, "Sampling").
+DEFAULT_UNISON = 0.0
 
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000

@@ -117,8 +117,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         f"{MAX_TEMPERATURE:g}: more varied)")
     p.add_argument("--unison", type=unit_fraction, default=DEFAULT_UNISON, metavar="U",
                    help=f"how much of their sampled style the dancers share: the correlation between two "
-                        f"dancers' draws (default {DEFAULT_UNISON:g}, as in the training groups; 0: independent "
-                        f"dancers, the paper's sampling; 1: the whole group one style)")
+                        f"dancers' draws (default {DEFAULT_UNISON:g}: independent dancers, the paper's sampling; "
+                        f"0.9: as alike as the training groups; 1: the whole group one style)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where the CPU runs it natively, AVX512-BF16 or AMX)")
