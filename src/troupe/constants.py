@@ -20,9 +20,9 @@ MAX_DANCERS = 10_000
 MAX_TEMPERATURE = 3.0
 
 #: How much of their sampled style a group's dancers share by default (``troupe generate
-#: --unison``): the correlation between two dancers' prior draws. 0, the paper's independent
-#: draws: 0.9, what the training groups' posteriors show, brings GMC to the data's but costs FID_k
-#: on the benchmark's test split (checkpoints/README.md, "Sampling").
+#: --unison``): the correlation between two dancers' prior draws. 0 is the paper's independent
+#: draws; 0.9, what the training groups' posteriors show, brings GMC to the data's but raises FID_k
+#: on every benchmark set (checkpoints/README.md, "Sampling").
 DEFAULT_UNISON = 0.0
 
 #: Audio sampled below this rate (Hz) carries no music the features can use.
