@@ -58,6 +58,7 @@ import numpy as np
 
 from troupe import __version__, beat_snap, bench
 from troupe.baselines import Baselines
+from troupe.cli import unit_fraction
 from troupe.constants import DEFAULT_UNISON
 from troupe.data import gdance, synthetic
 from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
@@ -209,7 +210,7 @@ def main() -> None:
     parser.add_argument("--heldout-groups", type=int, default=120,
                         help="groups of the held-out synthetic set (default 120; 0 leaves that table out)")
     parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
-    parser.add_argument("--unison", type=float, default=DEFAULT_UNISON,
+    parser.add_argument("--unison", type=unit_fraction, default=DEFAULT_UNISON,
                         help=f"the model's --unison (default {DEFAULT_UNISON:g})")
     parser.add_argument("--out", default="benchmarks/results/quality.json")
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
@@ -235,7 +236,8 @@ def main() -> None:
         heldout = heldout_set(train_dirs, args.heldout_groups, args.heldout_seed)
         heldout_rows = method_rows(gen, train, heldout, seeds, ablation=False, **options)[0]
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
-              "checkpoint": gen.checkpoint_name, "unison": args.unison, "test_groups": len(test), "train_groups": len(train), "seeds": seeds,
+              "checkpoint": gen.checkpoint_name, "unison": args.unison, "test_groups": len(test),
+              "train_groups": len(train), "seeds": seeds,
               "rows": rows, "scale": scale_rows,
               "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
     source = " + ".join(f"{d} train" for d in train_dirs)

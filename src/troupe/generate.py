@@ -46,7 +46,7 @@ from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_k
 from troupe.model.global_motion import integrate, root_bounce, root_sway
 from troupe.model.modes import choose, model_draws, pick
 from troupe.model.pdvae import PDVAE, canonicalize
-from troupe.model.phase import PhaseParams, phase_features, unison_noise, wrap_cycles
+from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -314,7 +314,7 @@ class DanceGenerator:
                 z = latents[wi]
             else:
                 z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
-                                offset=prior.offset.expand(n, -1), shift=self._shift(prior, prev, s, eps_s, w),
+                                offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
                                 amp_log_std=prior.amp_log_std.expand(n, -1),
                                 shift_log_std=prior.shift_log_std.expand(n, -1))
             prev = (z, s)
@@ -377,18 +377,6 @@ class DanceGenerator:
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
         self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
         return poses, root.astype(np.float32), contacts[:, :total]
-
-    def _shift(self, prior: PhaseParams, prev, s: int, eps_s: torch.Tensor, w: int) -> torch.Tensor:
-        """Phase shifts (n, d): the prior's sample for the first window, then continuity.
-
-        Window phase at global frame tau is F (tau - s) - S; the new S makes it equal the
-        previous window's phase at the middle of their overlap.
-        """
-        if prev is None:
-            return prior.shift + prior.shift_log_std.exp() * eps_s
-        z0, s0 = prev
-        mid = (s + s0 + w) / 2.0
-        return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
 
     def _neighbours(self, start_xz, chunk, earlier, win_xz):
         """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative

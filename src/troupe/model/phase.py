@@ -90,6 +90,22 @@ def wrap_cycles(x: torch.Tensor) -> torch.Tensor:
     return torch.remainder(x + 0.5, 1.0) - 0.5
 
 
+def window_shift(prior: PhaseParams, prev: tuple[PhaseParams, int] | None, s: int, eps_s: torch.Tensor,
+                 w: int) -> torch.Tensor:
+    """Generation's phase shifts (n, d) for the window of ``w`` frames starting at frame ``s``.
+
+    The first window (``prev`` None): the prior's sample with standard normal draws ``eps_s``
+    (n, d). Later ones keep the phase continuous: a window's phase at global frame tau is
+    F (tau - s) - S, and the new S makes it equal the previous window's (``prev`` = its latents
+    and start frame) at the middle of their overlap.
+    """
+    if prev is None:
+        return prior.shift + prior.shift_log_std.exp() * eps_s
+    z0, s0 = prev
+    mid = (s + s0 + w) / 2.0
+    return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
+
+
 def periodic_curve(z: PhaseParams, frames: int | torch.Tensor, start: float = 0.0,
                    quadrature: bool = False) -> torch.Tensor:
     """``A sin(2 pi (F t - S)) + B`` at t = start, start+1, ... -> (..., t, d).
