@@ -42,7 +42,7 @@ The training set, for the floor and both baselines, is the train split of ``--da
 model saw. Writes JSON and a markdown table. Usage:
 
     python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--seed 0] [--seeds 5]
-        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 120] [--heldout-seed 7]
+        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 120] [--heldout-seed 7] [--unison 0]
         --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
 
