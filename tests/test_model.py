@@ -6,9 +6,10 @@ import torch
 from troupe.config import ModelConfig, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
-from troupe.model.losses import energy_error, floor_relative, pdvae_loss
+from troupe.model.losses import energy_error, floor_relative, grounded, pdvae_loss
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
+from troupe.skeleton import FOOT_JOINTS
 
 TINY = preset("tiny")
 SMALL = dataclasses.replace(TINY.model, window=32, conv_kernel=7)
@@ -302,3 +303,30 @@ def test_relative_energy_error_weighs_slow_and_fast_joints_alike():
     res.total.backward()
     assert res.terms["energy"].item() > 0
     assert pdvae_loss(model, dataclasses.replace(out, recon=out.target), mask, cfg, step=0).terms["energy"].item() < 1e-5
+
+
+def test_grounded_energy_ignores_a_bounce_of_the_whole_body_but_not_the_legs():
+    model, out, mask = _small_forward()
+    layout, t = model.layout, SMALL.window
+    raw = model.motion_norm.denormalize(out.target)
+    bounced = raw.clone()  # the data's poses, the whole body bounced 10 cm twice a second
+    bounced[..., layout.slices["root_trans"].start + 1] += 0.1 * torch.sin(torch.arange(t) * (4 * torch.pi / SMALL.fps))
+    stiff = raw.clone()  # the data's root, the body held in its first pose
+    stiff[..., layout.slices["rot6d"]] = raw[..., :1, layout.slices["rot6d"]]
+    cfg = dataclasses.replace(TINY.loss, energy=1.0, energy_grounded=1.0, energy_relative=True)
+
+    def terms(recon_raw):
+        res = pdvae_loss(model, dataclasses.replace(out, recon=model.motion_norm.normalize(recon_raw)), mask, cfg, 0)
+        return res.terms["energy_grounded"].item(), res.terms["energy"].item()
+
+    g_bounced, e_bounced = terms(bounced)
+    assert g_bounced < 1e-4 < 0.01 < e_bounced
+    assert terms(stiff)[0] > 0.01
+    assert "energy_grounded" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
+    joints = layout.to_joints(raw)
+    g = grounded(joints)
+    assert g[..., list(FOOT_JOINTS), 1].amin(-1).abs().max() < 1e-6  # the lowest foot joint on the floor
+    assert torch.equal(g[..., [0, 2]], joints[..., [0, 2]])
+    res = pdvae_loss(model, out, mask, cfg, step=0)
+    res.terms["energy_grounded"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.decoder.parameters())

@@ -11,6 +11,10 @@ regression under uncertainty averages motion out, so a decoder trained on L_rec 
 than the data; this term puts the missing energy back without asking for the exact phase.
 With ``energy_relative`` the error is the log ratio of the statistics (:func:`energy_error`), so slow
 joints and directions (knees and feet moving vertically) count as much as fast ones.
+``energy_grounded`` (off by default) asks the same of both sides' joints with every frame's heights taken
+above its lowest foot joint (:func:`grounded`): there a foot's vertical speed is how it lifts off while
+the other stands, and the pelvis's how the legs bend, which a window can otherwise fake by bouncing its
+root (a lifted foot averaged with its mirror image rises half as high on both sides: a squat, not a kick).
 ``prior_energy`` (off by default) asks the same of a decoding of a prior sample
 (``PDVAEOutput.prior_recon``): the statistics do not depend on timing, so a dance decoded from the
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
@@ -39,6 +43,7 @@ from troupe.model.global_motion import integrate
 from troupe.model.modes import mode_nll
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
+from troupe.skeleton import FOOT_JOINTS
 
 #: smooth-L1 transition (metres) for the FK joint terms; errors above 5 cm are penalised linearly.
 FK_BETA = 0.05
@@ -105,6 +110,15 @@ def floor_relative(joints: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def grounded(joints: torch.Tensor) -> torch.Tensor:
+    """Joints (..., t, j, 3) m with each frame's heights taken above that frame's lowest foot joint
+    (:data:`troupe.skeleton.FOOT_JOINTS`), floor coordinates left as they are: the frame in which the
+    synthetic data are made (the pelvis height solved from the lowest foot) and real dancers stand."""
+    out = joints.clone()
+    out[..., UP] = joints[..., UP] - joints[..., list(FOOT_JOINTS), UP].amin(-1, keepdim=True)
+    return out
+
+
 def _pair_terms(q: PhaseParams, mask: torch.Tensor) -> torch.Tensor:
     """Group consistency over all ordered pairs of real dancers -> scalar (mean over pairs)."""
     qm = q.index((slice(None), slice(None), None))  # (b, m, 1, d)
@@ -140,6 +154,10 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     if cfg.energy > 0:
         terms["energy"] = _masked_mean(energy_error(kinetic_stats(joints, layout.fps), stats_true,
                                                     cfg.energy_relative), mask)
+    if cfg.energy_grounded > 0:
+        terms["energy_grounded"] = _masked_mean(energy_error(kinetic_stats(grounded(joints), layout.fps),
+                                                             kinetic_stats(grounded(joints_true), layout.fps),
+                                                             cfg.energy_relative), mask)
     if cfg.prior_energy > 0:
         if out.prior_recon is None:
             raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
@@ -193,7 +211,8 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
                "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
-               "global_energy": cfg.global_energy, "prior_energy": cfg.prior_energy,
+               "global_energy": cfg.global_energy, "energy_grounded": cfg.energy_grounded,
+               "prior_energy": cfg.prior_energy,
                "prior_modes": cfg.prior_modes}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
