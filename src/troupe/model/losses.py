@@ -13,8 +13,8 @@ With ``energy_relative`` the error is the log ratio of the statistics (:func:`en
 joints and directions (knees and feet moving vertically) count as much as fast ones.
 ``energy_grounded`` (off by default) asks the same of both sides' joints with every frame's heights taken
 above its lowest foot joint (:func:`grounded`): there a foot's vertical speed is how it lifts off while
-the other stands, and the pelvis's how the legs bend, which a window can otherwise fake by bouncing its
-root (a lifted foot averaged with its mirror image rises half as high on both sides: a squat, not a kick).
+another stands, and the pelvis's how the legs bend, which a window can otherwise fake by bouncing its
+whole body (its root height moves every joint alike).
 ``prior_energy`` (off by default) asks the same of a decoding of a prior sample
 (``PDVAEOutput.prior_recon``): the statistics do not depend on timing, so a dance decoded from the
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
