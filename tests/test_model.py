@@ -6,10 +6,10 @@ import torch
 from troupe.config import ModelConfig, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
-from troupe.model.losses import energy_error, floor_relative, grounded, pdvae_loss
+from troupe.model.losses import above_lowest_foot, energy_error, floor_relative, pdvae_loss
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
-from troupe.skeleton import FOOT_JOINTS
+from troupe.skeleton import lowest_foot_height
 
 TINY = preset("tiny")
 SMALL = dataclasses.replace(TINY.model, window=32, conv_kernel=7)
@@ -324,8 +324,8 @@ def test_grounded_energy_ignores_a_bounce_of_the_whole_body_but_not_the_legs():
     assert terms(stiff)[0] > 0.01
     assert "energy_grounded" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
     joints = layout.to_joints(raw)
-    g = grounded(joints)
-    assert g[..., list(FOOT_JOINTS), 1].amin(-1).abs().max() < 1e-6  # the lowest foot joint on the floor
+    g = above_lowest_foot(joints)
+    assert lowest_foot_height(g).abs().max() < 1e-6  # the lowest foot joint on the floor
     assert torch.equal(g[..., [0, 2]], joints[..., [0, 2]])
     res = pdvae_loss(model, out, mask, cfg, step=0)
     res.terms["energy_grounded"].backward()

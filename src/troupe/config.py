@@ -100,7 +100,7 @@ class LossConfig:
     every frame (heights stay absolute), so that matching it cannot be done by travelling;
     ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones
     (and ``energy_grounded``'s); ``energy_grounded`` weighs the same statistics on joints whose heights are
-    taken above each frame's lowest foot joint (:func:`troupe.model.losses.grounded`);
+    taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
     ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
     and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
     """

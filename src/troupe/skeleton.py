@@ -67,6 +67,15 @@ FOOT_JOINTS: tuple[int, ...] = (7, 8, 10, 11)
 LEFT_FOOT_JOINTS: tuple[int, ...] = (7, 10)
 RIGHT_FOOT_JOINTS: tuple[int, ...] = (8, 11)
 
+
+
+def lowest_foot_height(joints):
+    """Height (m) of each frame's lowest foot joint (:data:`FOOT_JOINTS`): joints (..., j, 3), y up,
+    as a torch tensor or a numpy array -> (...) of the same kind."""
+    feet = joints[..., list(FOOT_JOINTS), 1]
+    return feet.amin(-1) if isinstance(feet, torch.Tensor) else feet.min(-1)
+
+
 #: Left/right mirror map: joint i of a mirrored pose is joint MIRROR[i] of the original.
 MIRROR: tuple[int, ...] = tuple(
     JOINT_INDEX[n.replace("l_", "#").replace("r_", "l_").replace("#", "r_")] if n[:2] in ("l_", "r_") else i

@@ -280,7 +280,7 @@ def dance_for_track(track, num_dancers: int, seed: int, fps: int = FPS) -> Group
     poses = torch.as_tensor(rot, dtype=torch.float32)
     with torch.no_grad():
         joints = skeleton.forward_kinematics(poses, torch.zeros(num_dancers, n_frames, 3))
-    lowest = joints[..., list(skeleton.FOOT_JOINTS), 1].amin(-1).numpy()
+    lowest = skeleton.lowest_foot_height(joints).numpy()
     height = -lowest + _jumps(spec, phase0, energy, rng)
     root = np.stack((paths[..., 0] + step, height, paths[..., 1]), axis=-1)
     return GroupDance(

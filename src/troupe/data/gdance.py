@@ -198,8 +198,8 @@ def floor_offset(smpl_poses: np.ndarray, root_trans: np.ndarray) -> float:
 
     ``smpl_poses`` (t, 72), ``root_trans`` (t, 3).
     """
-    feet = skeleton.smpl_to_joints(smpl_poses, root_trans)[:, list(skeleton.FOOT_JOINTS), 1]
-    return float(np.percentile(feet.min(axis=1), FLOOR_PERCENTILE))
+    lowest = skeleton.lowest_foot_height(skeleton.smpl_to_joints(smpl_poses, root_trans))
+    return float(np.percentile(lowest, FLOOR_PERCENTILE))
 
 
 def grounded(smpl_poses: np.ndarray, root_trans: np.ndarray) -> np.ndarray:

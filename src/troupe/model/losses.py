@@ -12,7 +12,7 @@ than the data; this term puts the missing energy back without asking for the exa
 With ``energy_relative`` the error is the log ratio of the statistics (:func:`energy_error`), so slow
 joints and directions (knees and feet moving vertically) count as much as fast ones.
 ``energy_grounded`` (off by default) asks the same of both sides' joints with every frame's heights taken
-above its lowest foot joint (:func:`grounded`): there a foot's vertical speed is how it lifts off while
+above its lowest foot joint (:func:`above_lowest_foot`): there a foot's vertical speed is how it lifts off while
 another stands, and the pelvis's how the legs bend, which a window can otherwise fake by bouncing its
 whole body (its root height moves every joint alike).
 ``prior_energy`` (off by default) asks the same of a decoding of a prior sample
@@ -43,7 +43,7 @@ from troupe.model.global_motion import integrate
 from troupe.model.modes import mode_nll
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
-from troupe.skeleton import FOOT_JOINTS
+from troupe.skeleton import lowest_foot_height
 
 #: smooth-L1 transition (metres) for the FK joint terms; errors above 5 cm are penalised linearly.
 FK_BETA = 0.05
@@ -110,12 +110,12 @@ def floor_relative(joints: torch.Tensor) -> torch.Tensor:
     return out
 
 
-def grounded(joints: torch.Tensor) -> torch.Tensor:
+def above_lowest_foot(joints: torch.Tensor) -> torch.Tensor:
     """Joints (..., t, j, 3) m with each frame's heights taken above that frame's lowest foot joint
-    (:data:`troupe.skeleton.FOOT_JOINTS`), floor coordinates left as they are: the frame in which the
+    (:func:`troupe.skeleton.lowest_foot_height`), floor coordinates left as they are: the frame in which the
     synthetic data are made (the pelvis height solved from the lowest foot) and real dancers stand."""
     out = joints.clone()
-    out[..., UP] = joints[..., UP] - joints[..., list(FOOT_JOINTS), UP].amin(-1, keepdim=True)
+    out[..., UP] = joints[..., UP] - lowest_foot_height(joints)[..., None]
     return out
 
 
@@ -155,8 +155,8 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
         terms["energy"] = _masked_mean(energy_error(kinetic_stats(joints, layout.fps), stats_true,
                                                     cfg.energy_relative), mask)
     if cfg.energy_grounded > 0:
-        terms["energy_grounded"] = _masked_mean(energy_error(kinetic_stats(grounded(joints), layout.fps),
-                                                             kinetic_stats(grounded(joints_true), layout.fps),
+        terms["energy_grounded"] = _masked_mean(energy_error(kinetic_stats(above_lowest_foot(joints), layout.fps),
+                                                             kinetic_stats(above_lowest_foot(joints_true), layout.fps),
                                                              cfg.energy_relative), mask)
     if cfg.prior_energy > 0:
         if out.prior_recon is None:
