@@ -330,3 +330,45 @@ def test_grounded_energy_ignores_a_bounce_of_the_whole_body_but_not_the_legs():
     res = pdvae_loss(model, out, mask, cfg, step=0)
     res.terms["energy_grounded"].backward()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.decoder.parameters())
+
+
+def test_global_predictor_reads_the_decoders_reconstruction_when_asked():
+    """loss.global_from_recon: the predictor's input is the detached reconstruction (so the global
+    terms train no decoder weight) and its height gains the reconstruction's bounce; 0 is unchanged."""
+    from troupe.model.global_motion import root_bounce
+
+    model = PDVAE(SMALL).eval()
+    motion, music = _batch(SMALL)
+    seen = []
+    hook = model.global_motion.register_forward_hook(lambda mod, args, res: seen.append((args[0], res)))
+    g = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    base = model(motion, music, generator=g())
+    out = model(motion, music, generator=g(), global_from_recon=1.0)
+    hook.remove()
+    (teacher, _), (fed, (v, h)) = seen
+    assert torch.equal(teacher, base.target) and torch.allclose(fed, out.recon)
+    assert not torch.allclose(fed, out.target)
+    root = model.motion_norm.denormalize(out.recon)[..., model.layout.slices["root_trans"]]
+    bounce = root_bounce(root[..., 1], SMALL.fps)
+    assert bounce.abs().max() > 0
+    assert torch.allclose(out.root_height, h + bounce) and torch.equal(out.root_velocity, v)
+    # half the dancers: some read the data, some the reconstruction
+    half = model(motion, music, generator=g(), global_from_recon=0.5)
+    from_data = (half.root_height - base.root_height).abs().amax(-1) < 1e-6
+    assert from_data.any() and not from_data.all()
+    # the global terms reach the predictor, not the decoder
+    model.train()
+    out = model(motion, music, generator=g(), global_from_recon=1.0)
+    res = pdvae_loss(model, out, torch.ones(2, 3, dtype=torch.bool), TINY.loss, step=0)
+    (res.terms["global_trans"] + res.terms["global_vel"]).backward()
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.decoder.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.global_motion.parameters())
+
+
+def test_global_from_recon_must_be_a_fraction(tmp_path):
+    from troupe.config import LossConfig
+    from troupe.train import train
+
+    cfg = dataclasses.replace(TINY, loss=LossConfig(global_from_recon=1.5))
+    with pytest.raises(TroupeError, match="global_from_recon"):
+        train(tmp_path / "data", tmp_path / "run", cfg)

@@ -103,6 +103,10 @@ class LossConfig:
     taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
     ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
     and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
+    ``global_from_recon`` (0..1, not a weight) is the fraction of dancers, drawn per window, whose global
+    motion predictor reads the decoder's reconstruction instead of the true local motion, scored
+    with the reconstruction's bounce added to its height as generation adds the decoder's
+    (:meth:`troupe.model.pdvae.PDVAE.forward`); 0, the paper's teacher forcing, by default.
     """
 
     rot: float = 1.0
@@ -126,6 +130,7 @@ class LossConfig:
     energy_relative: bool = False
     energy_grounded: float = 0.0
     prior_modes: float = 0.0
+    global_from_recon: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -64,7 +64,8 @@ def lr_factor(step: int, schedule: str, warmup: int, total: int, floor: float) -
 def batch_loss(model: PDVAE, batch: dict, loss_cfg: LossConfig, step: int) -> tuple[PDVAEOutput, LossResult]:
     """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult); a prior
     sample is decoded only when ``loss_cfg.prior_energy`` needs it."""
-    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=loss_cfg.prior_energy > 0)
+    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=loss_cfg.prior_energy > 0,
+                global_from_recon=loss_cfg.global_from_recon)
     return out, pdvae_loss(model, out, batch["mask"], loss_cfg, step)
 
 
@@ -251,6 +252,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         check_parts(cfg.optim.train_only)
     except ValueError as exc:
         raise TroupeError(f"optim.train_only: {exc}") from None
+    if not 0.0 <= cfg.loss.global_from_recon <= 1.0:
+        raise TroupeError(f"loss.global_from_recon is a fraction of dancers, 0 to 1; got {cfg.loss.global_from_recon}")
     if cfg.model.prior_bank > 0:
         raise TroupeError("model.prior_bank: a bank holds a trained model's posteriors (troupe fit-modes --bank); "
                           "train without it")

@@ -21,7 +21,7 @@ from torch import nn
 from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
-from troupe.model.global_motion import GlobalMotionPredictor, training_neighbours
+from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
 from troupe.model.modes import ModeParams, choose, model_draws, pick
@@ -107,11 +107,19 @@ class PDVAE(nn.Module):
         return periodic_curve(z, frames, quadrature=self.cfg.quadrature)
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
-                mask: torch.Tensor | None = None, decode_prior: bool = False) -> PDVAEOutput:
+                mask: torch.Tensor | None = None, decode_prior: bool = False,
+                global_from_recon: float = 0.0) -> PDVAEOutput:
         """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
 
         ``decode_prior`` also decodes one reparameterised prior sample per dancer (a second
         decoder pass; the ``prior_energy`` loss term reads it).
+
+        ``global_from_recon`` (0..1) is the chance, drawn per dancer, that the global motion
+        predictor reads the decoder's reconstruction (detached, so the global terms do not train the
+        decoder) instead of the true local motion, as generation feeds it the decoder's output;
+        those dancers' ``root_height`` is the predictor's plus the reconstruction's
+        :func:`~troupe.model.global_motion.root_bounce`, the height generation composes (the
+        ``loss.global_from_recon`` setting).
 
         ``mask`` (b, m) marks real dancers (all by default); padded slots are processed like
         the others (losses mask them out) but are never anyone's neighbour.
@@ -130,14 +138,21 @@ class PDVAE(nn.Module):
         if decode_prior:
             z_prior = prior.per_dancer(motion.shape[1]).sample(generator)
             prior_recon = self.decoder(self.curve(z_prior, t), music_kv)
-        # global motion from the true local motion (teacher forcing) and the true paths of the
-        # neighbours a dancer would see at generation time
+        # global motion from the true local motion (teacher forcing; or, with global_from_recon,
+        # the decoder's) and the true paths of the neighbours a dancer would see at generation time
         root = motion[..., self.layout.slices["root_trans"]]
         root_xz = root[..., [0, 2]]
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
         phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
-        velocity, height = self.global_motion(target, phase, nb, nb_ok, emb)
+        local = target
+        if global_from_recon > 0:
+            from_recon = torch.rand(motion.shape[:2], generator=generator).to(motion.device) < global_from_recon
+            local = torch.where(from_recon[..., None, None], recon.detach(), target)
+        velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
+        if global_from_recon > 0:
+            recon_root = self.motion_norm.denormalize(recon.detach())[..., self.layout.slices["root_trans"]]
+            height = torch.where(from_recon[..., None], height + root_bounce(recon_root[..., 1], self.cfg.fps), height)
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
