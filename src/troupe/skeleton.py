@@ -68,7 +68,6 @@ LEFT_FOOT_JOINTS: tuple[int, ...] = (7, 10)
 RIGHT_FOOT_JOINTS: tuple[int, ...] = (8, 11)
 
 
-
 def lowest_foot_height(joints):
     """Height (m) of each frame's lowest foot joint (:data:`FOOT_JOINTS`): joints (..., j, 3), y up,
     as a torch tensor or a numpy array -> (...) of the same kind."""

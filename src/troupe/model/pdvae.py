@@ -145,14 +145,15 @@ class PDVAE(nn.Module):
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
         phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
-        local = target
+        local, bounce = target, 0.0
         if global_from_recon > 0:
+            fed = recon.detach()
             from_recon = torch.rand(motion.shape[:2], generator=generator).to(motion.device) < global_from_recon
-            local = torch.where(from_recon[..., None, None], recon.detach(), target)
+            local = torch.where(from_recon[..., None, None], fed, target)
+            fed_height = self.motion_norm.denormalize(fed)[..., self.layout.slices["root_trans"].start + 1]
+            bounce = torch.where(from_recon[..., None], root_bounce(fed_height, self.cfg.fps), 0.0)
         velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
-        if global_from_recon > 0:
-            recon_root = self.motion_norm.denormalize(recon.detach())[..., self.layout.slices["root_trans"]]
-            height = torch.where(from_recon[..., None], height + root_bounce(recon_root[..., 1], self.cfg.fps), height)
+        height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
