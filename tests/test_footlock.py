@@ -146,7 +146,7 @@ def test_generation_locks_feet_by_default_and_no_foot_lock_turns_it_off(song, tm
     on = gen.generate(song, dancers=4, seed=1)
     off = gen.generate(song, dancers=4, seed=1, foot_lock=False)
     skate_on, skate_off = np.nanmean(M.foot_skate(on.joints, 30)), np.nanmean(M.foot_skate(off.joints, 30))
-    assert skate_on < 0.92 * skate_off  # shipped model, this track, seeds 1-5: 0.85-0.89 (earlier models: 0.86-0.88, 0.79-0.83)
+    assert skate_on < 0.92 * skate_off  # shipped model, this track, seeds 1-5: 0.88-0.90 (earlier models: 0.85-0.89, 0.86-0.88, 0.79-0.83)
     assert M.tif(on.joints) == 0
     np.testing.assert_allclose(on.joints[..., 12:, :] - on.root_trans[..., None, :],
                                off.joints[..., 12:, :] - off.root_trans[..., None, :], atol=1e-5)  # upper body kept
