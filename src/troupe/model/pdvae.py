@@ -140,7 +140,8 @@ class PDVAE(nn.Module):
             prior_recon = self.decoder(self.curve(z_prior, t), music_kv)
         # global motion from the true local motion (teacher forcing; or, with global_from_recon,
         # the decoder's) and the true paths of the neighbours a dancer would see at generation time
-        root = motion[..., self.layout.slices["root_trans"]]
+        root_slice = self.layout.slices["root_trans"]
+        root = motion[..., root_slice]
         root_xz = root[..., [0, 2]]
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
@@ -150,7 +151,7 @@ class PDVAE(nn.Module):
             fed = recon.detach()
             from_recon = torch.rand(motion.shape[:2], generator=generator).to(motion.device) < global_from_recon
             local = torch.where(from_recon[..., None, None], fed, target)
-            fed_height = self.motion_norm.denormalize(fed)[..., self.layout.slices["root_trans"].start + 1]
+            fed_height = self.motion_norm.denormalize(fed)[..., root_slice][..., 1]  # as root[..., 1] above
             bounce = torch.where(from_recon[..., None], root_bounce(fed_height, self.cfg.fps), 0.0)
         velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
         height = height + bounce
