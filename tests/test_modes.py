@@ -15,7 +15,8 @@ from troupe.errors import TroupeError
 from troupe.fit_modes import collect_targets, fit_prior_modes
 from troupe.generate import DanceGenerator
 from troupe.model.losses import pdvae_loss
-from troupe.model.modes import ModeParams, PriorBank, choose, dancer_draws, mode_errors, mode_nll
+from troupe.model.modes import (ModeParams, PriorBank, choose, dancer_draws, mode_errors, mode_nll, model_draws,
+                                sample_modes)
 from troupe.model.pdvae import PDVAE
 from troupe.train import train as train_run
 from test_model import _batch
@@ -62,6 +63,45 @@ def test_prior_modes_loss_trains_the_modes_head_and_needs_modes():
     assert plain.prior.modes is None
     with pytest.raises(ValueError, match="prior_modes"):
         pdvae_loss(plain, plain(motion, music), mask, dataclasses.replace(TINY.loss, prior_modes=1.0), step=0)
+
+
+def test_group_draws_give_a_group_one_mode_and_the_scale_moves_from_the_prior_to_it():
+    g = torch.Generator().manual_seed(0)
+    u = dancer_draws((500, 6), 4, bank=False, generator=g, group=True)  # 500 groups of 6 dancers
+    assert u.shape == (500, 6) and torch.equal(u, u[:, :1].expand(500, 6))  # one draw per group
+    assert 0.45 < u[:, 0].mean() < 0.55 and len(set(u[:, 0].tolist())) == 500  # and the groups differ
+    assert torch.equal(dancer_draws((2, 3), 4, bank=True, group=True, generator=torch.Generator().manual_seed(1))[:, 0],
+                       dancer_draws((2, 3), 4, bank=True, group=True, generator=torch.Generator().manual_seed(1))[:, 2])
+    cfg = dataclasses.replace(TINY.model, prior_modes=4, mode_group=True)
+    assert torch.equal(model_draws(cfg, (5,), torch.Generator().manual_seed(2)),
+                       dancer_draws((5,), 4, False, torch.Generator().manual_seed(2), group=True))
+    assert model_draws(dataclasses.replace(cfg, prior_modes=0), (5,)) is None
+    modes, u = _two_modes(), torch.tensor([0.1, 0.9])  # dancer 0 takes mode 0 (offset 0), dancer 1 mode 1 (5)
+    prior_f, prior_o = torch.full((3,), 0.03), torch.full((3,), 1.0)
+    f1, o1 = sample_modes(modes, u, prior_f, prior_o)
+    torch.testing.assert_close(o1, modes.offset)
+    torch.testing.assert_close(f1, modes.freq)
+    f0, o0 = sample_modes(modes, u, prior_f, prior_o, scale=0.0)  # the paper's prior
+    torch.testing.assert_close(f0, prior_f.expand(2, 3))
+    torch.testing.assert_close(o0, prior_o.expand(2, 3))
+    fh, oh = sample_modes(modes, u, prior_f, prior_o, scale=0.5)
+    torch.testing.assert_close(oh, torch.tensor([[0.5] * 3, [3.0] * 3]))
+    torch.testing.assert_close(fh, torch.full((2, 3), 0.04))
+
+
+def test_sampling_modes_at_scale_zero_is_the_paper_prior_and_a_group_draw_is_seeded():
+    cfg = dataclasses.replace(TINY.model, window=32, conv_kernel=7, prior_modes=3, mode_group=True)
+    model, plain = PDVAE(cfg).eval(), PDVAE(dataclasses.replace(cfg, prior_modes=0)).eval()
+    plain.load_state_dict(model.state_dict(), strict=False)
+    with torch.no_grad():
+        model.prior.modes.head.bias.view(3, -1)[:, 1 + cfg.phase_channels:] = torch.tensor([[-2.0], [0.0], [2.0]])
+    _, music = _batch(cfg)
+    seeded = lambda m: m.sample(music, 4, torch.Generator().manual_seed(1))  # noqa: E731
+    a = seeded(model)
+    torch.testing.assert_close(a, seeded(model))
+    assert not torch.allclose(a, seeded(plain), atol=1e-4)
+    model.cfg = dataclasses.replace(cfg, mode_scale=0.0)
+    torch.testing.assert_close(seeded(model), seeded(plain))
 
 
 @pytest.fixture(scope="module")
@@ -120,6 +160,24 @@ def test_fit_modes_command_refuses_bad_input_without_writing(fitted, small_datas
     code, _, err = run_cli(["fit-modes", "--checkpoint", str(out), "--data", str(tmp_path), "--out",
                             str(tmp_path / "x.ckpt"), "--modes", "1", "--quiet"], capsys)
     assert code == 2 and "at least 2" in err and not (tmp_path / "x.ckpt").exists()
+
+
+def test_fit_modes_stores_how_generation_samples_the_modes_and_refuses_a_bad_scale(tiny_checkpoint, small_dataset,
+                                                                                        tmp_path, capsys):
+    out = tmp_path / "group.ckpt"
+    code, stdout, _ = run_cli(["fit-modes", "--checkpoint", str(tiny_checkpoint), "--data", str(small_dataset), "--out",
+                               str(out), "--bank", "--modes", "3", "--group", "--scale", "0.5", "--quiet"], capsys)
+    assert code == 0 and "wrote" in stdout
+    _, cfg, ckpt = load_checkpoint(out)
+    assert cfg.model.mode_group and cfg.model.mode_scale == 0.5
+    assert ckpt["troupe"]["prior_modes_fit"]["group"] and ckpt["troupe"]["prior_modes_fit"]["scale"] == 0.5
+    song, gen, a = _seeded_dance(out, tmp_path, 4)
+    assert a.num_dancers == 4
+    for bad in ("-0.1", "2.5", "nan"):
+        code, _, err = run_cli(["fit-modes", "--checkpoint", str(tiny_checkpoint), "--data", str(small_dataset),
+                                "--out", str(tmp_path / "bad.ckpt"), "--scale", bad, "--quiet"], capsys)
+        assert code == 2 and "--scale must be between 0 and 2" in err and not (tmp_path / "bad.ckpt").exists()
+        assert_one_line_error(err)
 
 
 def test_fit_modes_names_a_folder_that_is_no_dataset(tiny_checkpoint, tmp_path):

@@ -57,6 +57,16 @@ class ModelConfig:
       ``troupe fit-modes --bank``; a model with a bank is not trained further (its rows are its
       encoder's posteriors). Measured on the shipped model (checkpoints/README.md): better than
       the paper's prior on one 40-group held-out set, worse on a fresh one, so not shipped.
+    * ``mode_group`` and ``mode_scale``: how generation samples a model with modes (training and
+      ``troupe fit-modes``'s fit ignore them; ``troupe fit-modes --group --scale`` sets them).
+      ``mode_group``: the whole group draws one place in the mixture, so its dancers take the same
+      mode in every window (a real group's dancers share their moves), instead of one draw per
+      dancer. ``mode_scale``: each chosen mode's F and B are taken that fraction of the way from the
+      prior's own to the mode's (1: the mode's; 0: the paper's prior). Measured on the shipped
+      model (checkpoints/README.md): a group draw restores the data's spread from group to group,
+      which per-dancer draws average out, but at full scale sends the pelvises sideways; at 0.5 it is
+      better than the paper's prior on two held-out sets, worse on a third and the validation split:
+      not shipped.
     """
 
     width: int = 512
@@ -81,6 +91,8 @@ class ModelConfig:
     global_music: bool = False
     prior_modes: int = 0
     prior_bank: int = 0
+    mode_group: bool = False
+    mode_scale: float = 1.0
 
 
 @dataclass(frozen=True)

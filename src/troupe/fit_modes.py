@@ -28,6 +28,8 @@ from troupe.errors import TroupeError
 #: the collected tensors, one row per dancer-window: pooled prior features (c), the prior's F and
 #: B (d each) and the posterior's F and B (d each)
 TARGET_FIELDS = ("summary", "prior_freq", "prior_offset", "freq", "offset")
+#: The largest --scale (ModelConfig.mode_scale): beyond twice the way to a mode, F and B leave what was fitted
+MAX_MODE_SCALE = 2.0
 
 
 @torch.no_grad()
@@ -92,7 +94,7 @@ def mean_nll(head, targets: dict[str, torch.Tensor], window: int) -> tuple[float
 
 def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | Path, modes: int = 16,
                     steps: int = 2000, lr: float = 3e-3, seed: int = 0, overwrite: bool = False,
-                    progress: bool = True, bank: bool = False) -> dict:
+                    progress: bool = True, bank: bool = False, group: bool = False, scale: float = 1.0) -> dict:
     """Fit ``modes`` prior modes to ``checkpoint`` on the train splits of ``data`` (and report
     on the first one's validation split, if it has one); write the model with them to ``out``.
     With ``bank`` store the train splits' posteriors instead (``steps`` and ``lr`` unused) and
@@ -107,6 +109,8 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
 
     if modes < 2:
         raise TroupeError(f"--modes must be at least 2 (1 is the prior without modes), got {modes}")
+    if not (isinstance(scale, (int, float)) and 0 <= scale <= MAX_MODE_SCALE):
+        raise TroupeError(f"--scale must be between 0 and {MAX_MODE_SCALE:g}, got {scale}")
     check_output_path(out, overwrite)  # before minutes of work, not after
     model, cfg, ckpt = load_checkpoint(checkpoint)
     if cfg.model.prior_modes > 1:
@@ -116,7 +120,8 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
                                                            min_frames=cfg.model.window, progress=progress)]
     targets = collect_targets(model.eval(), train, progress)  # the encoder's and the prior's, unchanged by modes
     rows = len(targets["summary"])
-    cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes, prior_bank=rows if bank else 0))
+    cfg = cfg.replace(model=dataclasses.replace(cfg.model, prior_modes=modes, prior_bank=rows if bank else 0,
+                                                mode_group=bool(group), mode_scale=float(scale)))
     with torch.random.fork_rng():  # the head's initial spread, seeded without touching the caller's generator
         torch.manual_seed(seed)
         fitted = PDVAE(cfg.model)
@@ -125,7 +130,8 @@ def fit_prior_modes(checkpoint: str | Path, data: list[str | Path], out: str | P
         raise TroupeError(f"{checkpoint}: weights do not match its own config")  # load_checkpoint checked it
     fitted.eval()
     head = fitted.prior.modes
-    report = {"modes": modes, "seed": seed, "dancer_windows": rows, "data": [str(d) for d in data]}
+    report = {"modes": modes, "seed": seed, "dancer_windows": rows, "data": [str(d) for d in data],
+              "group": bool(group), "scale": float(scale)}
     if bank:
         head.fill(targets["summary"], targets["freq"], targets["offset"])
         report.update(bank=True)
@@ -159,7 +165,8 @@ def cmd_fit_modes(args: argparse.Namespace) -> None:
 
     ckpt = args.checkpoint or shipped_checkpoint()
     r = fit_prior_modes(ckpt, args.data, args.out, modes=args.modes, steps=args.steps, lr=args.lr, seed=args.seed,
-                        overwrite=args.overwrite, progress=not args.quiet, bank=args.bank)
+                        overwrite=args.overwrite, progress=not args.quiet, bank=args.bank, group=args.group,
+                        scale=args.scale)
     if args.bank:
         line = f"stored {r['dancer_windows']} dancer-windows, {r['modes']} nearest per window"
         if "val_nll" in r:
@@ -185,6 +192,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bank", action="store_true",
                    help="store the training dancers' posterior frequencies and offsets instead of fitting a head; "
                         "each window's modes are the --modes whose music is nearest")
+    p.add_argument("--group", action="store_true",
+                   help="in generation the whole group draws one mode (its dancers share it) instead of one each")
+    p.add_argument("--scale", type=float, default=1.0,
+                   help="in generation take each mode's frequencies and offsets this fraction of the way from the "
+                        f"prior's own (0 to {MAX_MODE_SCALE:g}; default 1: the mode's)")
     p.add_argument("--steps", type=positive_int, default=2000, help="Adam steps of 512 dancer-windows (default 2000)")
     p.add_argument("--lr", type=positive_float, default=3e-3, help="Adam learning rate (default 3e-3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

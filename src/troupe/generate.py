@@ -44,7 +44,7 @@ from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
 from troupe.model.global_motion import integrate, root_bounce, root_sway
-from troupe.model.modes import choose, model_draws, pick
+from troupe.model.modes import model_draws, sample_modes
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
@@ -308,7 +308,8 @@ class DanceGenerator:
             prior = prior.index(0)  # (d,)
             if modes is not None and latents is None:  # each dancer's own F and B: (n, d)
                 modes = modes.index(0)
-                freq, offset = pick(modes, choose(modes, mode_u, greedy=temperature == 0))
+                freq, offset = sample_modes(modes, mode_u, prior.freq, prior.offset, self.cfg.mode_scale,
+                                            greedy=temperature == 0)
                 prior = PhaseParams(prior.amp, freq, offset, prior.shift, prior.amp_log_std, prior.shift_log_std)
             if latents is not None:  # given phase parameters (encode) instead of prior samples
                 z = latents[wi]

@@ -146,17 +146,22 @@ def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Te
 
 
 def dancer_draws(shape: tuple[int, ...], modes: int, bank: bool,
-                 generator: torch.Generator | None = None) -> torch.Tensor:
+                 generator: torch.Generator | None = None, group: bool = False) -> torch.Tensor:
     """Each dancer's place in a mixture of ``modes`` candidates, for :func:`choose`: ``shape``
-    (..., n) in [0, 1), the last dim the dancers (:func:`model_draws` reads ``modes`` and ``bank``
-    from a model's config).
+    (..., n) in [0, 1), the last dim the dancers (:func:`model_draws` reads ``modes``, ``bank``
+    and ``group`` from a model's config).
 
     A fitted head's modes: uniform draws, so dancers take modes as likely as the weights say. A
     bank's (:class:`PriorBank`, nearest first): dancer i takes the (i mod K)-th nearest row, so a
     group takes the dancers of the nearest real group in turn, then the next group's, and its
     dancers vary as a real group's do. Measured with a bank on the shipped model
     (checkpoints/README.md): GMR and GMC both better than with uniform draws from the same bank.
+    ``group``: one uniform draw for all the dancers (of each leading index), head or bank alike,
+    so the whole group takes the same mode (``ModelConfig.mode_group``).
     """
+    if group:
+        u = torch.rand(shape[:-1] + (1,), generator=generator)
+        return u.expand(shape).clone()
     if bank:
         return ((torch.arange(shape[-1]) % modes + 0.5) / modes).expand(shape)
     return torch.rand(shape, generator=generator)
@@ -166,9 +171,22 @@ def model_draws(cfg, shape: tuple[int, ...], generator: torch.Generator | None =
     """:func:`dancer_draws` for a model of ``cfg`` (a ``ModelConfig``); None when it has no modes."""
     if cfg.prior_modes <= 1:
         return None
-    return dancer_draws(shape, cfg.prior_modes, cfg.prior_bank > 0, generator)
+    return dancer_draws(shape, cfg.prior_modes, cfg.prior_bank > 0, generator, group=cfg.mode_group)
 
 
 def pick(modes: ModeParams, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The frequencies and offsets (..., n, d) of modes ``k`` (..., n) (:func:`choose`)."""
     return tuple(torch.take_along_dim(f, k[..., None], dim=-2) for f in (modes.freq, modes.offset))
+
+
+def sample_modes(modes: ModeParams, u: torch.Tensor, prior_freq: torch.Tensor, prior_offset: torch.Tensor,
+                 scale: float = 1.0, greedy: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each dancer's F and B (..., n, d) for generation: the mode :func:`choose` gives it (``u``
+    (..., n), ``greedy`` as there), taken ``scale`` of the way from the prior's own F and B
+    (``prior_freq``, ``prior_offset``: (..., d)) to the mode's (``ModelConfig.mode_scale``: 1 the
+    mode's, 0 the prior's)."""
+    freq, offset = pick(modes, choose(modes, u, greedy=greedy))
+    if scale == 1.0:
+        return freq, offset
+    f0, o0 = prior_freq.unsqueeze(-2), prior_offset.unsqueeze(-2)
+    return f0 + scale * (freq - f0), o0 + scale * (offset - o0)

@@ -24,7 +24,7 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
-from troupe.model.modes import ModeParams, choose, model_draws, pick
+from troupe.model.modes import ModeParams, model_draws, sample_modes
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -194,7 +194,7 @@ class PDVAE(nn.Module):
         z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
         if modes is not None:
             u = model_draws(self.cfg, (len(music), num_dancers), generator)
-            z.freq, z.offset = pick(modes, choose(modes, u, greedy=scale == 0))
+            z.freq, z.offset = sample_modes(modes, u, prior.freq, prior.offset, self.cfg.mode_scale, greedy=scale == 0)
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
 
