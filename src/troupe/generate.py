@@ -134,7 +134,8 @@ class DanceGenerator:
                 prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
                 varied dancers). Scales the noise of the amplitudes and phase shifts, the
                 parameters the prior draws; with prior modes (``ModelConfig.prior_modes``) each
-                dancer draws its mode at any temperature above 0, and at 0 takes the likeliest.
+                dancer (or, with ``ModelConfig.mode_group``, the group) draws its mode at any
+                temperature above 0, and at 0 takes the likeliest.
             unison: how much of that noise the dancers share, in [0, 1]: the correlation between
                 any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
                 is drawn as the prior says). 0: independent draws (the paper's); 1: the whole

@@ -133,11 +133,11 @@ def choose(modes: ModeParams, u: torch.Tensor, greedy: bool = False) -> torch.Te
     """Each dancer's mode: fields (..., K[, d]) and uniforms ``u`` (..., n) in [0, 1) -> mode
     indices (..., n): the mode whose share of the cumulative mode weights holds ``u``.
 
-    ``greedy`` gives every dancer the most likely mode. Generation draws ``u`` once per dancer
-    and chooses again in every window, so a dancer keeps to the same part of the mixture as the
-    weights shift with the music. Measured on the shipped model (checkpoints/README.md), that is
-    better than keeping the first window's mode index: a mode's row of the head does not mean
-    the same variation in every window.
+    ``greedy`` gives every dancer the most likely mode. Generation draws ``u`` once per dancer (or
+    once per group: ``ModelConfig.mode_group``) and chooses again in every window, so a dancer
+    keeps to the same part of the mixture as the weights shift with the music. Measured on the
+    shipped model (checkpoints/README.md), that is better than keeping the first window's mode
+    index: a mode's row of the head does not mean the same variation in every window.
     """
     if greedy:
         return modes.logits.argmax(-1, keepdim=True).expand(u.shape)
