@@ -160,8 +160,7 @@ def dancer_draws(shape: tuple[int, ...], modes: int, bank: bool,
     so the whole group takes the same mode (``ModelConfig.mode_group``).
     """
     if group:
-        u = torch.rand(shape[:-1] + (1,), generator=generator)
-        return u.expand(shape).clone()
+        return torch.rand(shape[:-1] + (1,), generator=generator).expand(shape)
     if bank:
         return ((torch.arange(shape[-1]) % modes + 0.5) / modes).expand(shape)
     return torch.rand(shape, generator=generator)
@@ -186,7 +185,6 @@ def sample_modes(modes: ModeParams, u: torch.Tensor, prior_freq: torch.Tensor, p
     (``prior_freq``, ``prior_offset``: (..., d)) to the mode's (``ModelConfig.mode_scale``: 1 the
     mode's, 0 the prior's)."""
     freq, offset = pick(modes, choose(modes, u, greedy=greedy))
-    if scale == 1.0:
+    if scale == 1.0:  # the modes themselves, bit for bit
         return freq, offset
-    f0, o0 = prior_freq.unsqueeze(-2), prior_offset.unsqueeze(-2)
-    return f0 + scale * (freq - f0), o0 + scale * (offset - o0)
+    return torch.lerp(prior_freq.unsqueeze(-2), freq, scale), torch.lerp(prior_offset.unsqueeze(-2), offset, scale)
