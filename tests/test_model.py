@@ -365,6 +365,57 @@ def test_global_predictor_reads_the_decoders_reconstruction_when_asked():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.global_motion.parameters())
 
 
+def test_global_predictor_reads_a_prior_sample_when_asked():
+    """loss.global_from_prior: whole windows' predictors read the decoding of a prior sample drawn as
+    generation draws it (here one mode per group), not the data; those dancers have no true path, so
+    only global_energy scores them, and its gradient reaches the predictor alone."""
+    from troupe.config import LossConfig
+
+    cfg = dataclasses.replace(SMALL, prior_modes=4, mode_group=True)
+    model = PDVAE(cfg).eval()
+    motion, music = _batch(cfg, b=4)
+    g = lambda: torch.Generator().manual_seed(5)  # noqa: E731
+    seen = []
+    hook = model.global_motion.register_forward_hook(lambda mod, args, res: seen.append(args[0]))
+    out = model(motion, music, generator=g(), global_from_prior=1.0)
+    assert out.global_free.shape == (4, 3) and out.global_free.all()
+    fed = seen[-1]
+    assert not torch.allclose(fed, out.target) and not torch.allclose(fed, out.recon)
+    assert not torch.allclose(fed[:, 0], fed[:, 1])  # each dancer its own prior noise
+    # other poses on the same root paths: the predictor reads the prior sample, so its output is the same
+    other = motion.clone()
+    other[..., model.layout.slices["rot6d"]] += 0.3
+    again = model(other, music, generator=g(), global_from_prior=1.0)
+    assert torch.equal(again.root_velocity, out.root_velocity)
+    teacher = model(other, music, generator=g())
+    assert teacher.global_free is None and not torch.allclose(teacher.root_velocity, out.root_velocity)
+    half = model(motion, music, generator=g(), global_from_prior=0.5)
+    per_window = half.global_free[:, 0]
+    assert per_window.any() and not per_window.all()
+    assert torch.equal(half.global_free, per_window[:, None].expand(4, 3))
+    hook.remove()
+    # the path terms skip free dancers; global_energy scores them and trains only the predictor
+    model.train()
+    out = model(motion, music, generator=g(), global_from_prior=1.0)
+    res = pdvae_loss(model, out, torch.ones(4, 3, dtype=torch.bool), LossConfig(global_energy=1.0), step=0)
+    assert res.terms["global_vel"] == 0 and res.terms["global_trans"] == 0 and res.terms["global_energy"] > 0
+    res.terms["global_energy"].backward()
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.decoder.parameters())
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.prior.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.global_motion.parameters())
+
+
+@pytest.mark.parametrize("loss, message", [({"global_from_prior": 1.5}, "global_from_prior"),
+                                           ({"global_from_prior": 0.5}, "global_energy")])
+def test_global_from_prior_is_a_fraction_and_needs_global_energy(tmp_path, loss, message):
+    from troupe.config import LossConfig
+    from troupe.train import train
+
+    cfg = dataclasses.replace(TINY, loss=LossConfig(**loss))
+    with pytest.raises(TroupeError, match=message):
+        train(tmp_path / "data", tmp_path / "run", cfg)
+
+
 def test_global_from_recon_must_be_a_fraction(tmp_path):
     from troupe.config import LossConfig
     from troupe.train import train

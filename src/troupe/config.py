@@ -119,6 +119,10 @@ class LossConfig:
     motion predictor reads the decoder's reconstruction instead of the true local motion, scored
     with the reconstruction's bounce added to its height as generation adds the decoder's
     (:meth:`troupe.model.pdvae.PDVAE.forward`); 0, the paper's teacher forcing, by default.
+    ``global_from_prior`` (0..1, not a weight) is the fraction of windows whose predictor reads a
+    decoding of a prior sample drawn as generation draws it (prior modes included): motion it meets
+    at generation time and never in teacher forcing. Such motion has no true path, so only
+    ``global_energy`` (which must then be > 0) scores those windows, asking for the data's root speeds.
     """
 
     rot: float = 1.0
@@ -143,6 +147,7 @@ class LossConfig:
     energy_grounded: float = 0.0
     prior_modes: float = 0.0
     global_from_recon: float = 0.0
+    global_from_prior: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,7 @@ def batch_loss(model: PDVAE, batch: dict, loss_cfg: LossConfig, step: int) -> tu
     """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult); a prior
     sample is decoded only when ``loss_cfg.prior_energy`` needs it."""
     out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=loss_cfg.prior_energy > 0,
-                global_from_recon=loss_cfg.global_from_recon)
+                global_from_recon=loss_cfg.global_from_recon, global_from_prior=loss_cfg.global_from_prior)
     return out, pdvae_loss(model, out, batch["mask"], loss_cfg, step)
 
 
@@ -254,6 +254,11 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         raise TroupeError(f"optim.train_only: {exc}") from None
     if not 0.0 <= cfg.loss.global_from_recon <= 1.0:
         raise TroupeError(f"loss.global_from_recon is a fraction of dancers, 0 to 1; got {cfg.loss.global_from_recon}")
+    if not 0.0 <= cfg.loss.global_from_prior <= 1.0:
+        raise TroupeError(f"loss.global_from_prior is a fraction of windows, 0 to 1; got {cfg.loss.global_from_prior}")
+    if cfg.loss.global_from_prior > 0 and cfg.loss.global_energy <= 0:
+        raise TroupeError("loss.global_from_prior needs loss.global_energy > 0: nothing else scores the windows "
+                          "whose predictor reads a prior sample")
     if cfg.model.prior_bank > 0:
         raise TroupeError("model.prior_bank: a bank holds a trained model's posteriors (troupe fit-modes --bank); "
                           "train without it")

@@ -25,7 +25,10 @@ L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^
 P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
 and the data's RMS horizontal root speed and RMS vertical root speed over the window (m/s), so
-that a direction it cannot predict does not make it travel less.
+that a direction it cannot predict does not make it travel less. With ``global_from_prior`` the
+predictor of some windows reads a decoded prior sample instead (:meth:`PDVAE.forward`); their dancers
+(``PDVAEOutput.global_free``) have no true path, so L_global skips them and only ``global_energy``,
+which asks for the data's speeds whatever the path, scores them.
 Padded dancer slots (mask False) never contribute.
 Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
 """
@@ -194,10 +197,12 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
     fps = layout.fps
     v_true = (out.root_path[..., 1:, :] - out.root_path[..., :-1, :]) * fps
     v_true = torch.cat((v_true, v_true[..., -1:, :]), dim=-2)
-    terms["global_vel"] = _masked_mean((out.root_velocity - v_true).abs().sum(-1), mask)
+    # dancers whose predictor read a decoded prior sample have no true path: only global_energy scores them
+    path_mask = mask if out.global_free is None else mask & ~out.global_free
+    terms["global_vel"] = _masked_mean((out.root_velocity - v_true).abs().sum(-1), path_mask)
     path = integrate(torch.zeros_like(out.root_path[..., 0, :]), out.root_velocity, fps)
     terms["global_trans"] = _masked_mean((path - out.root_path).abs().sum(-1)
-                                         + (out.root_height - out.root_y).abs(), mask)
+                                         + (out.root_height - out.root_y).abs(), path_mask)
 
     if cfg.global_energy > 0:
         h_vel = (out.root_height[..., 1:] - out.root_height[..., :-1]) * fps  # (b, m, t - 1) m/s

@@ -38,7 +38,9 @@ class PDVAEOutput:
     dancer's start (b, m, t, 2) with ``root_y`` (b, m, t). ``prior_recon`` (b, m, t, motion_dim),
     normalised: the decoding of one prior sample per dancer, as generation decodes (only with
     ``forward(..., decode_prior=True)``, else None); ``prior_modes`` the prior's modes, fields
-    (b, K[, d]) (None without ``ModelConfig.prior_modes``)."""
+    (b, K[, d]) (None without ``ModelConfig.prior_modes``). ``global_free`` (b, m) bool marks the dancers
+    whose global motion predictor read a decoded prior sample, which has no true path (only with
+    ``forward(..., global_from_prior > 0)``, else None)."""
 
     recon: torch.Tensor
     target: torch.Tensor
@@ -51,6 +53,7 @@ class PDVAEOutput:
     root_y: torch.Tensor
     prior_recon: torch.Tensor | None = None
     prior_modes: ModeParams | None = None
+    global_free: torch.Tensor | None = None
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -108,7 +111,7 @@ class PDVAE(nn.Module):
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
                 mask: torch.Tensor | None = None, decode_prior: bool = False,
-                global_from_recon: float = 0.0) -> PDVAEOutput:
+                global_from_recon: float = 0.0, global_from_prior: float = 0.0) -> PDVAEOutput:
         """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
 
         ``decode_prior`` also decodes one reparameterised prior sample per dancer (a second
@@ -120,6 +123,12 @@ class PDVAE(nn.Module):
         those dancers' ``root_height`` is the predictor's plus the reconstruction's
         :func:`~troupe.model.global_motion.root_bounce`, the height generation composes (the
         ``loss.global_from_recon`` setting).
+
+        ``global_from_prior`` (0..1) is the chance, drawn per window, that all its dancers' predictor
+        reads instead a decoding of a prior sample drawn as generation draws it (modes included, once
+        per group with ``ModelConfig.mode_group``), with that decoding's bounce; such motion has no
+        true path, so those dancers are marked in ``global_free`` and only the path-free terms
+        (``loss.global_energy``) score them (the ``loss.global_from_prior`` setting).
 
         ``mask`` (b, m) marks real dancers (all by default); padded slots are processed like
         the others (losses mask them out) but are never anyone's neighbour.
@@ -153,12 +162,35 @@ class PDVAE(nn.Module):
             local = torch.where(from_recon[..., None, None], fed, target)
             fed_height = self.motion_norm.denormalize(fed)[..., root_slice][..., 1]  # as root[..., 1] above
             bounce = torch.where(from_recon[..., None], root_bounce(fed_height, self.cfg.fps), 0.0)
+        free = None
+        if global_from_prior > 0:
+            free = (torch.rand(motion.shape[:1], generator=generator).to(motion.device) < global_from_prior)
+            free = free[:, None].expand(motion.shape[:2])
+            with torch.no_grad():
+                z_free = self.generation_sample(prior, modes, motion.shape[1], generator)
+                fed = self.decoder(self.curve(z_free, t), music_kv)
+            local = torch.where(free[..., None, None], fed, local)
+            phase = torch.where(free[..., None, None, None],
+                                phase_features(z_free, torch.arange(t, device=motion.device)), phase)
+            fed_height = self.motion_norm.denormalize(fed)[..., root_slice][..., 1]
+            bounce = torch.where(free[..., None], root_bounce(fed_height, self.cfg.fps), bounce)
         velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
-                           prior_modes=modes)
+                           prior_modes=modes, global_free=free)
+
+    def generation_sample(self, prior: PhaseParams, modes: ModeParams | None, num_dancers: int,
+                          generator: torch.Generator | None = None, scale: float = 1.0) -> PhaseParams:
+        """Phase params (b, num_dancers, d) drawn from the prior (b, d) as generation draws them: the
+        prior's noise per dancer, and with modes each dancer's (or, with ``ModelConfig.mode_group``, each
+        group's) mode for F and B (:func:`troupe.model.modes.sample_modes`; ``scale`` 0: the likeliest)."""
+        z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
+        if modes is not None:
+            u = model_draws(self.cfg, (z.freq.shape[0], num_dancers), generator)
+            z.freq, z.offset = sample_modes(modes, u, prior.freq, prior.offset, self.cfg.mode_scale, greedy=scale == 0)
+        return z
 
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
@@ -191,10 +223,7 @@ class PDVAE(nn.Module):
         Returns raw canonical motion (b, num_dancers, t, motion_dim).
         """
         prior, modes, kv, _ = self.music_context(music)
-        z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
-        if modes is not None:
-            u = model_draws(self.cfg, (len(music), num_dancers), generator)
-            z.freq, z.offset = sample_modes(modes, u, prior.freq, prior.offset, self.cfg.mode_scale, greedy=scale == 0)
+        z = self.generation_sample(prior, modes, num_dancers, generator, scale)
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
 
