@@ -261,6 +261,25 @@ def test_prior_energy_term_decodes_a_prior_sample_and_trains_the_prior():
     assert grads and any(g.abs().sum() > 0 for g in grads)
 
 
+def test_relative_prior_energy_is_the_log_ratio_of_the_prior_decodings_statistics():
+    """loss.prior_energy_relative: the prior decoding's kinetic statistics scored as a log ratio against the data's
+    (energy_error's relative form), the absolute difference without it."""
+    from troupe.model.losses import kinetic_stats
+
+    model = PDVAE(SMALL)
+    motion, music = _batch(SMALL)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
+    layout = model.layout
+    stats = kinetic_stats(layout.to_joints(model.motion_norm.denormalize(out.prior_recon)), layout.fps)
+    stats_true = kinetic_stats(layout.to_joints(model.motion_norm.denormalize(out.target)), layout.fps)
+    for relative in (False, True):
+        cfg = dataclasses.replace(TINY.loss, prior_energy=1.0, prior_energy_relative=relative)
+        term = pdvae_loss(model, out, mask, cfg, step=0).terms["prior_energy"]
+        assert term.item() == pytest.approx(energy_error(stats, stats_true, relative).mean().item(), rel=1e-5)
+    assert energy_error(stats, stats_true, True).mean().item() != pytest.approx(energy_error(stats, stats_true).mean().item())
+
+
 def test_local_prior_energy_ignores_travel_but_not_body_motion():
     model = PDVAE(SMALL)
     motion, music = _batch(SMALL)

@@ -20,7 +20,8 @@ whole body (its root height moves every joint alike).
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
 With ``prior_energy_local`` both sides' floor positions are taken relative to the pelvis's in each
 frame (:func:`floor_relative`): a decoding can then only match the data by moving its body, not by
-travelling, which the global motion predictor and the root sway already take care of.
+travelling, which the global motion predictor and the root sway already take care of. With
+``prior_energy_relative`` its error is the log ratio, as ``energy_relative`` makes ``energy``'s.
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
 P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
@@ -170,8 +171,8 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
             stats_prior_true = kinetic_stats(floor_relative(joints_true), layout.fps)
         else:
             stats_prior_true = stats_true
-        terms["prior_energy"] = _masked_mean(energy_error(kinetic_stats(joints_prior, layout.fps), stats_prior_true),
-                                             mask)
+        terms["prior_energy"] = _masked_mean(energy_error(kinetic_stats(joints_prior, layout.fps), stats_prior_true,
+                                                          cfg.prior_energy_relative), mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
     kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
