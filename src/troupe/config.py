@@ -111,8 +111,8 @@ class LossConfig:
     ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
     every frame (heights stay absolute), so that matching it cannot be done by travelling;
     ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones
-    (and ``energy_grounded``'s), ``prior_energy_relative`` ``prior_energy``'s; ``energy_grounded`` weighs the same statistics on joints whose heights are
-    taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
+    (and ``energy_grounded``'s), ``prior_energy_relative`` ``prior_energy``'s; ``energy_grounded`` weighs
+    the same statistics on joints whose heights are taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
     ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
     and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
     ``global_from_recon`` (0..1, not a weight) is the fraction of dancers, drawn per window, whose global

@@ -160,8 +160,7 @@ class PDVAE(nn.Module):
             fed = recon.detach()
             from_recon = torch.rand(motion.shape[:2], generator=generator).to(motion.device) < global_from_recon
             local = torch.where(from_recon[..., None, None], fed, target)
-            fed_height = self.motion_norm.denormalize(fed)[..., root_slice][..., 1]  # as root[..., 1] above
-            bounce = torch.where(from_recon[..., None], root_bounce(fed_height, self.cfg.fps), 0.0)
+            bounce = torch.where(from_recon[..., None], self._decoded_bounce(fed), 0.0)
         free = None
         if global_from_prior > 0:
             free = (torch.rand(motion.shape[:1], generator=generator).to(motion.device) < global_from_prior)
@@ -172,14 +171,19 @@ class PDVAE(nn.Module):
             local = torch.where(free[..., None, None], fed, local)
             phase = torch.where(free[..., None, None, None],
                                 phase_features(z_free, torch.arange(t, device=motion.device)), phase)
-            fed_height = self.motion_norm.denormalize(fed)[..., root_slice][..., 1]
-            bounce = torch.where(free[..., None], root_bounce(fed_height, self.cfg.fps), bounce)
+            bounce = torch.where(free[..., None], self._decoded_bounce(fed), bounce)
         velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
                            prior_modes=modes, global_free=free)
+
+    def _decoded_bounce(self, decoded: torch.Tensor) -> torch.Tensor:
+        """The bounce (b, m, t) m generation adds to the predictor's height: :func:`root_bounce` of a
+        decoding's root height. ``decoded``: normalised canonical motion (b, m, t, motion_dim)."""
+        height = self.motion_norm.denormalize(decoded)[..., self.layout.slices["root_trans"]][..., 1]
+        return root_bounce(height, self.cfg.fps)
 
     def generation_sample(self, prior: PhaseParams, modes: ModeParams | None, num_dancers: int,
                           generator: torch.Generator | None = None, scale: float = 1.0) -> PhaseParams:
