@@ -109,9 +109,12 @@ class LossConfig:
     ``global_energy`` (the same for the global predictor's root speeds) and ``prior_energy`` (the
     same for a decoding of a prior sample; costs a second decoder pass per step), with
     ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
-    every frame (heights stay absolute), so that matching it cannot be done by travelling;
+    every frame (heights stay absolute), so that matching it cannot be done by travelling (with
+    ``prior_energy_sway`` too, the pelvis keeps the sway generation adds, which is then scored);
     ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones
-    (and ``energy_grounded``'s), ``prior_energy_relative`` ``prior_energy``'s; ``energy_grounded`` weighs
+    (and ``energy_grounded``'s), ``prior_energy_relative`` ``prior_energy``'s; ``prior_pose_range`` weighs how far
+    that prior decoding's local joint rotations leave the range the batch's data span
+    (:func:`troupe.model.losses.pose_range_error`); ``energy_grounded`` weighs
     the same statistics on joints whose heights are taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
     ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
     and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
@@ -143,8 +146,10 @@ class LossConfig:
     global_energy: float = 0.0
     prior_energy: float = 0.0
     prior_energy_local: bool = False
+    prior_energy_sway: bool = False
     energy_relative: bool = False
     prior_energy_relative: bool = False
+    prior_pose_range: float = 0.0
     energy_grounded: float = 0.0
     prior_modes: float = 0.0
     global_from_recon: float = 0.0

@@ -63,8 +63,9 @@ def lr_factor(step: int, schedule: str, warmup: int, total: int, floor: float) -
 
 def batch_loss(model: PDVAE, batch: dict, loss_cfg: LossConfig, step: int) -> tuple[PDVAEOutput, LossResult]:
     """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult); a prior
-    sample is decoded only when ``loss_cfg.prior_energy`` needs it."""
-    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=loss_cfg.prior_energy > 0,
+    sample is decoded only when ``loss_cfg.prior_energy`` or ``prior_pose_range`` needs it."""
+    decode_prior = loss_cfg.prior_energy > 0 or loss_cfg.prior_pose_range > 0
+    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=decode_prior,
                 global_from_recon=loss_cfg.global_from_recon, global_from_prior=loss_cfg.global_from_prior)
     return out, pdvae_loss(model, out, batch["mask"], loss_cfg, step)
 
@@ -259,6 +260,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     if cfg.loss.global_from_prior > 0 and cfg.loss.global_energy <= 0:
         raise TroupeError("loss.global_from_prior needs loss.global_energy > 0: nothing else scores the windows "
                           "whose predictor reads a prior sample")
+    if cfg.loss.prior_energy_sway and not cfg.loss.prior_energy_local:
+        raise TroupeError("loss.prior_energy_sway refines loss.prior_energy_local: set both")
     if cfg.model.prior_bank > 0:
         raise TroupeError("model.prior_bank: a bank holds a trained model's posteriors (troupe fit-modes --bank); "
                           "train without it")

@@ -20,8 +20,14 @@ whole body (its root height moves every joint alike).
 music alone, as generation decodes, can and should match them too; its gradient reaches the prior.
 With ``prior_energy_local`` both sides' floor positions are taken relative to the pelvis's in each
 frame (:func:`floor_relative`): a decoding can then only match the data by moving its body, not by
-travelling, which the global motion predictor and the root sway already take care of. With
+travelling, which the global motion predictor and the root sway already take care of; with
+``prior_energy_sway`` as well, the pelvis keeps the sway generation adds to the predictor's travel
+(:func:`sway_relative`), so that sway is scored as generation shows it. With
 ``prior_energy_relative`` its error is the log ratio, as ``energy_relative`` makes ``energy``'s.
+``prior_pose_range`` (off by default) keeps that decoding's poses within the batch data's: the hinge of each
+joint's local rotation (its 6D components) beyond the range the batch's real frames span
+(:func:`pose_range_error`), a joint limit learnt from the data. Matching energy by statistics alone lets a
+prior sample reach poses no dancer takes (knees lifted past where any data lift them).
 L_csc, for every pair (m, n) of real dancers of one group: KL(q^m || q^n) + ||P^m - P^n||^2,
 P the 2D phase features. L_global = L_trans + L_vel for the global motion predictor;
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
@@ -43,7 +49,7 @@ import torch.nn.functional as F
 
 from troupe.config import LossConfig
 from troupe.metrics.kinetic import HORIZONTAL, UP
-from troupe.model.global_motion import integrate
+from troupe.model.global_motion import integrate, root_sway
 from troupe.model.modes import mode_nll
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
@@ -106,11 +112,40 @@ def energy_error(stats: torch.Tensor, stats_true: torch.Tensor, relative: bool =
     return (stats - stats_true).abs()
 
 
+def pose_range_error(rot6d: torch.Tensor, rot6d_true: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """How far poses leave the data's range: rot6d (b, m, t, c) and rot6d_true (b, m, t, c), the
+    denormalised 6D local rotations (c = 6 per joint), mask (b, m) real dancers -> (b, m, t).
+
+    Per component, the range is the minimum and maximum over all the real dancers' frames of
+    ``rot6d_true`` (constants: no gradient reaches the data); a frame's error is the sum over
+    components of how far it lies outside, 0 inside.
+    """
+    real = rot6d_true[mask]  # (n, t, c)
+    if real.numel() == 0:
+        return rot6d.new_zeros(rot6d.shape[:-1])
+    flat = real.detach().reshape(-1, real.shape[-1])
+    lo, hi = flat.min(0).values, flat.max(0).values
+    return (F.relu(rot6d - hi) + F.relu(lo - rot6d)).sum(-1)
+
+
 def floor_relative(joints: torch.Tensor) -> torch.Tensor:
     """Joints (..., t, j, 3) m with each frame's floor coordinates taken relative to the pelvis's
     (joint 0); heights are left as they are."""
     out = joints.clone()
     out[..., list(HORIZONTAL)] = joints[..., list(HORIZONTAL)] - joints[..., :1, list(HORIZONTAL)]
+    return out
+
+
+def sway_relative(joints: torch.Tensor, fps: int) -> torch.Tensor:
+    """Joints (..., t, j, 3) m with the pelvis's floor path replaced by its sway, as generation composes it:
+    every frame's floor coordinates taken relative to the pelvis's, plus the integrated fast part of the
+    pelvis's velocity (:func:`troupe.model.global_motion.root_sway`, from 0 at the first frame); heights are
+    left as they are. Travel is gone, the steps' and weight shifts' sway that generation adds to the global
+    predictor's travel is kept."""
+    pelvis = joints[..., 0, list(HORIZONTAL)]  # (..., t, 2)
+    sway = integrate(torch.zeros_like(pelvis[..., 0, :]), root_sway(pelvis, fps), fps)
+    out = joints.clone()
+    out[..., list(HORIZONTAL)] = joints[..., list(HORIZONTAL)] - (pelvis - sway)[..., None, :]
     return out
 
 
@@ -166,13 +201,23 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
         if out.prior_recon is None:
             raise ValueError("loss.prior_energy needs the forward pass run with decode_prior=True")
         joints_prior = layout.to_joints(model.motion_norm.denormalize(out.prior_recon))
-        if cfg.prior_energy_local:
+        if cfg.prior_energy_local and cfg.prior_energy_sway:
+            joints_prior = sway_relative(joints_prior, layout.fps)
+            stats_prior_true = kinetic_stats(sway_relative(joints_true, layout.fps), layout.fps)
+        elif cfg.prior_energy_local:
             joints_prior = floor_relative(joints_prior)
             stats_prior_true = kinetic_stats(floor_relative(joints_true), layout.fps)
         else:
             stats_prior_true = stats_true
         terms["prior_energy"] = _masked_mean(energy_error(kinetic_stats(joints_prior, layout.fps), stats_prior_true,
                                                           cfg.prior_energy_relative), mask)
+    if cfg.prior_pose_range > 0:
+        if out.prior_recon is None:
+            raise ValueError("loss.prior_pose_range needs the forward pass run with decode_prior=True")
+        rot = layout.slices["rot6d"]
+        prior_raw = model.motion_norm.denormalize(out.prior_recon)
+        terms["prior_pose_range"] = _masked_mean(pose_range_error(prior_raw[..., rot], target_raw[..., rot], mask),
+                                                 mask)
 
     prior = out.prior.index((slice(None), None))  # (b, 1, d) broadcasts over dancers
     kl_map = gaussian_kl(out.posterior, prior)  # (b, m, d)
@@ -218,7 +263,7 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
                "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
                "global_energy": cfg.global_energy, "energy_grounded": cfg.energy_grounded,
-               "prior_energy": cfg.prior_energy,
+               "prior_energy": cfg.prior_energy, "prior_pose_range": cfg.prior_pose_range,
                "prior_modes": cfg.prior_modes}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
