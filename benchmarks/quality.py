@@ -29,7 +29,10 @@ for 72-channel features, so its covariances are rank-deficient and its Frechet d
 dominated by a few channels that hardly vary among those groups (the floor, the train split
 scored against it, is in the thousands). 120 groups (about 600 dancers) give distances that rank
 methods as their kinetics differ: three 40-group sets of different seeds put one model at FID_g 76,
-25 and 19 and GMR 22, 16 and 25 (checkpoints/README.md), more than models differ by.
+25 and 19 and GMR 22, 16 and 25 (checkpoints/README.md), more than models differ by. And GMR again on
+``--subset-draws`` random subsets of the held-out groups of the test split's size (every method's groups
+of the first seed against the real groups of the same tracks; for real dances, another such subset of
+held-out groups against the first): what a test split of that size can and cannot tell apart.
 
 Every method that samples (the model, its ablation and both baselines) is scored with ``--seeds``
 sampling seeds (default 5, from ``--seed``): the tables give the mean and standard deviation over
@@ -42,7 +45,8 @@ The training set, for the floor and both baselines, is the train split of ``--da
 model saw. Writes JSON and a markdown table. Usage:
 
     python benchmarks/quality.py --data data/synth [--extra-train DIR ...] [--checkpoint CKPT] [--seed 0] [--seeds 5]
-        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 120] [--heldout-seed 7] [--unison 0]
+        [--scale 5 10 100] [--scale-tracks 3] [--heldout-groups 120] [--heldout-seed 7] [--subset-draws 200]
+        [--unison 0]
         --out benchmarks/results/quality.json --markdown benchmarks/results/quality.md
 """
 
@@ -61,7 +65,8 @@ from troupe.baselines import Baselines
 from troupe.cli import unit_fraction
 from troupe.constants import DEFAULT_UNISON
 from troupe.data import gdance, synthetic
-from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
+from troupe.evaluate import (COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features,
+                             subset_gmr)
 from troupe.generate import DanceGenerator
 
 
@@ -115,14 +120,18 @@ def heldout_set(data: str | list[str], groups: int, seed: int) -> list:
         return [seq for split in synthetic.SPLITS for seq in gdance.load_split(root, split, progress=False)]
 
 
-def seeded_row(method: str, make, ref, seeds: list[int]) -> dict:
+def seeded_row(method: str, make, ref, seeds: list[int], keep: dict | None = None) -> dict:
     """A method scored once per sampling seed: ``make(seed)`` -> (groups, dancer-frames/s or None).
     The row's ``metrics`` are the means over the seeds; ``sd`` their standard deviations and
-    ``per_seed`` every seed's figures."""
+    ``per_seed`` every seed's figures. ``keep``, if given, gets the first seed's group features
+    (g, 72) under the method's name."""
     per, rates = [], []
     for seed in seeds:
         groups, rate = make(seed)
-        per.append(compare(set_features(groups, progress=False), ref))
+        feats = set_features(groups, progress=False)
+        if keep is not None and seed == seeds[0]:
+            keep[method] = feats.group
+        per.append(compare(feats, ref))
         if rate is not None:
             rates.append(rate)
     summary = seed_summary(per)
@@ -132,16 +141,19 @@ def seeded_row(method: str, make, ref, seeds: list[int]) -> dict:
     return row
 
 
-def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bool = True, **options):
+def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bool = True,
+                keep: dict | None = None, **options):
     """The floor, the model (and, with ``ablation``, the model without beat snapping and sway) and
     both baselines plain and beat-snapped, each scored against ``test`` -> (rows, test features).
     Every method that samples (all but the floor and the posterior re-dance) is scored once per
-    seed of ``seeds``; the model's row counts in how many seeds it beats each baseline. ``options`` go
+    seed of ``seeds``; the model's row counts in how many seeds it beats each baseline. ``keep`` gets
+    the model's and the baselines' group features of the first seed (:func:`seeded_row`). ``options`` go
     to the model's :meth:`DanceGenerator.generate` (e.g. ``unison=0.9``)."""
     ref = set_features(sequence_groups(test), scores=False, desc="reference", progress=False)
     floor = sequence_groups(train)
     rows = [{"method": "test data (floor: train vs test)", "metrics": compare(set_features(floor, progress=False), ref)}]
-    model = seeded_row("troupe (shipped model)", lambda s: model_groups(gen, test, seed=s, **options), ref, seeds)
+    model = seeded_row("troupe (shipped model)", lambda s: model_groups(gen, test, seed=s, **options), ref, seeds,
+                       keep)
     rows.append(model)
     rows.append({"method": "troupe, encoder posterior (a perfect prior)",
                  "metrics": compare(set_features(posterior_groups(gen, test), progress=False), ref)})
@@ -153,7 +165,8 @@ def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bo
     for kind, label in (("random", "random training clips"), ("retrieval", "music-nearest retrieval")):
         for snap in (False, True):
             name = label + (", beat-snapped" if snap else "")
-            row = seeded_row(name, lambda s: (baseline_groups(kind, train, test, s, snap=snap), None), ref, seeds)
+            row = seeded_row(name, lambda s: (baseline_groups(kind, train, test, s, snap=snap), None), ref, seeds,
+                             keep)
             model["beats"][name] = seed_wins(model["per_seed"], row["per_seed"])
             rows.append(row)
     return rows, ref
@@ -166,6 +179,36 @@ def wins_line(rows: list[dict], keys=("fid_k", "gmr", "bas")) -> str:
     heads = {k: h for k, h, _ in COLUMNS}
     parts = [f"{name}: " + ", ".join(f"{heads[k]} {wins[k]}" for k in keys) for name, wins in model["beats"].items()]
     return f"Seeds (of {n}) in which the model beats each baseline: " + "; ".join(parts) + ".\n"
+
+
+def subset_summary(keep: dict, reference: np.ndarray, size: int, draws: int, seed: int) -> dict:
+    """:func:`troupe.evaluate.subset_gmr` of the kept methods -> each one's median and quartiles, and the
+    fraction of subsets in which the model ("troupe (shipped model)") beats each baseline."""
+    gmr = subset_gmr(keep, reference, size, draws, seed)
+    model = gmr.pop("troupe (shipped model)")
+    out = {"size": size, "draws": draws, "seed": seed,
+           "gmr": {"troupe (shipped model)": _quartiles(model)} | {k: _quartiles(v) for k, v in gmr.items()},
+           "model_beats": {k: float(np.mean(model < v)) for k, v in gmr.items() if k != "real"}}
+    return out
+
+
+def _quartiles(x: np.ndarray) -> dict[str, float]:
+    p25, median, p75 = np.percentile(x, [25, 50, 75])
+    return {"median": float(median), "p25": float(p25), "p75": float(p75)}
+
+
+def subset_markdown(summary: dict, seed: int) -> str:
+    """The subset figures as a sentence and a table."""
+    n, d = summary["size"], summary["draws"]
+    lines = [f"{d} random subsets of {n} groups (the test split's size) of the held-out set: each method's groups "
+             f"(seed {seed}) scored against the real groups of the same tracks, and for real dances another {n} "
+             "held-out groups against those.\n",
+             "| method | GMR, median | 25th percentile | 75th percentile |", "|---|---|---|---|"]
+    for name, q in summary["gmr"].items():
+        label = f"real dances (another {n} held-out groups)" if name == "real" else name
+        lines.append(f"| {label} | {_number(q['median'])} | {_number(q['p25'])} | {_number(q['p75'])} |")
+    beats = "; ".join(f"{k} {100 * v:.0f} %" for k, v in summary["model_beats"].items())
+    return "\n".join(lines) + f"\n\nSubsets in which the model's GMR beats each baseline's: {beats}.\n"
 
 
 def _number(v: float) -> str:
@@ -210,18 +253,23 @@ def main() -> None:
     parser.add_argument("--heldout-groups", type=int, default=120,
                         help="groups of the held-out synthetic set (default 120; 0 leaves that table out)")
     parser.add_argument("--heldout-seed", type=int, default=7, help="seed of the held-out set (default 7)")
+    parser.add_argument("--subset-draws", type=int, default=200,
+                        help="random test-sized subsets of the held-out set on which GMR is also scored (default 200; "
+                             "0 leaves them out)")
     parser.add_argument("--unison", type=unit_fraction, default=DEFAULT_UNISON,
                         help=f"the model's --unison (default {DEFAULT_UNISON:g})")
     parser.add_argument("--out", default="benchmarks/results/quality.json")
     parser.add_argument("--markdown", default="benchmarks/results/quality.md")
     args = parser.parse_args()
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    if args.subset_draws < 0:
+        parser.error("--subset-draws must be 0 or more")
 
     train_dirs = [args.data, *args.extra_train]
     train = [seq for folder in train_dirs for seq in gdance.load_split(folder, "train", progress=False)]
     test = gdance.load_split(args.data, "test", progress=False)
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
-    if args.seeds < 1:
-        parser.error("--seeds must be at least 1")
     seeds = list(range(args.seed, args.seed + args.seeds))
     options = {"unison": args.unison}
     rows, ref = method_rows(gen, train, test, seeds, **options)
@@ -231,15 +279,19 @@ def main() -> None:
         scale_rows.append({"method": f"troupe, {n} dancers", "dancers": n,
                            "metrics": compare(set_features(dances, progress=False), ref),
                            "dancer_frames_per_s": rate})
-    heldout_rows = []
+    heldout_rows, subsets = [], None
     if args.heldout_groups > 0:
         heldout = heldout_set(train_dirs, args.heldout_groups, args.heldout_seed)
-        heldout_rows = method_rows(gen, train, heldout, seeds, ablation=False, **options)[0]
+        keep = {}
+        heldout_rows, heldout_ref = method_rows(gen, train, heldout, seeds, ablation=False, keep=keep, **options)
+        if args.subset_draws > 0 and 2 * len(test) <= len(heldout):
+            subsets = subset_summary(keep, heldout_ref.group, len(test), args.subset_draws, args.seed)
     result = {"benchmark": "quality", "troupe_version": __version__, "data": args.data, "extra_train": args.extra_train,
               "checkpoint": gen.checkpoint_name, "unison": args.unison, "test_groups": len(test),
               "train_groups": len(train), "seeds": seeds,
               "rows": rows, "scale": scale_rows,
-              "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows}}
+              "heldout": {"groups": args.heldout_groups, "seed": args.heldout_seed, "rows": heldout_rows,
+                          "test_sized_subsets": subsets}}
     source = " + ".join(f"{d} train" for d in train_dirs)
     table = (f"Training set of the floor and the baselines: {source} ({len(train)} groups).\n\n"
              f"Sampled methods: mean ± standard deviation over seeds {seeds[0]}-{seeds[-1]}; the model at "
@@ -249,6 +301,8 @@ def main() -> None:
     if heldout_rows:
         table += ("\n## Held-out synthetic set ({} groups, seed {}, all splits)\n\n".format(
             args.heldout_groups, args.heldout_seed) + markdown(heldout_rows) + "\n" + wins_line(heldout_rows))
+    if subsets:
+        table += "\n## GMR on test-sized subsets of the held-out set\n\n" + subset_markdown(subsets, args.seed)
     bench.write_json(args.out, result)
     bench.write_text(args.markdown, table)
     print(table)
