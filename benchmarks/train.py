@@ -4,7 +4,11 @@ Times optimiser steps (forward, losses, backward, Adam) on random windows of the
 shape (batch, dancers, window), after warm-up steps, on this machine's CPU (or GPU when
 ``--device cuda``). Writes JSON. Usage:
 
-    python benchmarks/train.py [--presets tiny paper] [--steps 5] [--paper-batch 4] --out benchmarks/results/train.json
+    python benchmarks/train.py [--presets tiny paper] [--steps 5] [--paper-batch 4] [--set SECTION.FIELD=VALUE ...]
+        --out benchmarks/results/train.json
+
+``--set`` changes every measured preset as ``troupe train --set`` does (e.g. ``model.width=128``), to size
+a model between the presets before training it.
 """
 
 from __future__ import annotations
@@ -16,14 +20,15 @@ import time
 import torch
 
 from troupe import __version__, bench
-from troupe.config import preset
+from troupe.config import override, preset
+from troupe.errors import TroupeError
 from troupe.model.losses import pdvae_loss
 from troupe.model.pdvae import PDVAE
 from troupe.motion import MotionLayout
 
 
-def measure(name: str, steps: int, warmup: int, batch: int | None, device: str) -> dict:
-    cfg = preset(name)
+def measure(name: str, steps: int, warmup: int, batch: int | None, device: str, sets: list[str] = ()) -> dict:
+    cfg = override(preset(name), list(sets))
     b = batch or cfg.optim.batch_size
     m, t = cfg.data.max_dancers, cfg.model.window
     model = PDVAE(cfg.model).to(device)
@@ -51,7 +56,7 @@ def measure(name: str, steps: int, warmup: int, batch: int | None, device: str) 
         torch.cuda.synchronize()
     wall = time.perf_counter() - t0
     return {
-        "preset": name, "batch": b, "dancers": m, "window": t,
+        "preset": name, "set": list(sets), "batch": b, "dancers": m, "window": t,
         "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
         "steps": steps, "wall_s": round(wall, 3),
         "steps_per_s": round(steps / wall, 3),
@@ -67,10 +72,17 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--paper-batch", type=int, default=4, help="paper batch on CPU (the paper uses 32 per GPU)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="change every measured preset, as troupe train --set does (repeatable)")
     parser.add_argument("--out", default="benchmarks/results/train.json")
     args = parser.parse_args()
+    try:
+        for p in args.presets:
+            override(preset(p), args.set)
+    except TroupeError as e:
+        parser.error(str(e))
     results = [measure(p, args.steps, args.warmup, args.paper_batch if p == "paper" and args.device == "cpu"
-                       else None, args.device) for p in args.presets]
+                       else None, args.device, args.set) for p in args.presets]
     out = {
         "benchmark": "train", "troupe_version": __version__, "device": args.device,
         "machine": bench.machine_info(),
