@@ -65,8 +65,8 @@ from troupe.baselines import Baselines
 from troupe.cli import unit_fraction
 from troupe.constants import DEFAULT_UNISON
 from troupe.data import gdance, synthetic
-from troupe.evaluate import (COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features,
-                             subset_gmr)
+from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
+from troupe.metrics import subset_gmr
 from troupe.generate import DanceGenerator
 
 
@@ -182,7 +182,7 @@ def wins_line(rows: list[dict], keys=("fid_k", "gmr", "bas")) -> str:
 
 
 def subset_summary(keep: dict, reference: np.ndarray, size: int, draws: int, seed: int) -> dict:
-    """:func:`troupe.evaluate.subset_gmr` of the kept methods -> each one's median and quartiles, and the
+    """:func:`troupe.metrics.group.subset_gmr` of the kept methods -> each one's median and quartiles, and the
     fraction of subsets in which the model ("troupe (shipped model)") beats each baseline."""
     gmr = subset_gmr(keep, reference, size, draws, seed)
     model = gmr.pop("troupe (shipped model)")

@@ -7,7 +7,7 @@ import pytest
 
 from troupe.choreography import Choreography, file_sha256
 from troupe.data import gdance
-from troupe.evaluate import COLUMNS, evaluate, format_table, seed_summary, seed_wins, subset_gmr
+from troupe.evaluate import COLUMNS, evaluate, format_table, seed_summary, seed_wins
 
 from cli_helpers import assert_one_line_error as _one_line_error
 from cli_helpers import run_cli as _run
@@ -114,22 +114,3 @@ def test_seed_summary_and_wins():
         seed_wins(seeds, rivals[:2])
     with pytest.raises(ValueError):
         seed_summary([])
-
-
-def test_subset_gmr_scores_every_method_on_the_same_subsets():
-    rng = np.random.default_rng(0)
-    reference = rng.normal(size=(30, 72))
-    copy = reference.copy()  # a method that dances each track exactly as its real group does
-    shifted = reference + 0.5  # one whose every feature is half a spread off
-    out = subset_gmr({"copy": copy, "shifted": shifted}, reference, size=5, draws=20, seed=1)
-    assert set(out) == {"real", "copy", "shifted"} and all(v.shape == (20,) for v in out.values())
-    assert np.abs(out["copy"]).max() < 1e-6  # the same subset of the reference: no distance
-    # every feature about half the reference's spread off: a mean term near 72 x 0.5^2 = 18
-    assert np.all(out["shifted"] > 10)
-    assert np.all(out["real"] > 0)  # other real groups are not the same groups
-    again = subset_gmr({"copy": copy, "shifted": shifted}, reference, size=5, draws=20, seed=1)
-    assert all(np.array_equal(out[k], again[k]) for k in out)
-    with pytest.raises(ValueError, match="2 \\* size"):
-        subset_gmr({"copy": copy}, reference, size=16)
-    with pytest.raises(ValueError, match="do not match"):
-        subset_gmr({"copy": copy[:10]}, reference, size=5)

@@ -11,7 +11,7 @@ from troupe.metrics.collisions import BONE_RADII, intersecting_pairs, segment_di
 from troupe.metrics.foot import foot_skate, pfc
 from troupe.metrics.frechet import diversity, fid, frechet_distance, normalise_by_reference
 from troupe.metrics.geometric import geometric_features, geometric_relations
-from troupe.metrics.group import gmc, gmc_from_features, gmr, pair_correlation
+from troupe.metrics.group import gmc, gmc_from_features, gmr, pair_correlation, subset_gmr
 from troupe.metrics.kinetic import (frame_kinetic_features, group_kinetic_features, kinetic_energy_per_frame,
                                     kinetic_features)
 
@@ -20,5 +20,5 @@ __all__ = [
     "frame_kinetic_features", "frechet_distance", "geometric_features", "geometric_relations", "gmc",
     "gmc_from_features", "gmr",
     "group_kinetic_features", "intersecting_pairs", "kinetic_energy_per_frame", "kinetic_features",
-    "normalise_by_reference", "pair_correlation", "pfc", "segment_distance", "tif",
+    "normalise_by_reference", "pair_correlation", "pfc", "segment_distance", "subset_gmr", "tif",
 ]

@@ -64,6 +64,41 @@ def gmr(generated_groups: np.ndarray, reference_groups: np.ndarray) -> float:
     return fid(generated_groups, reference_groups)
 
 
+def subset_gmr(generated: dict[str, np.ndarray], reference: np.ndarray, size: int, draws: int = 200,
+               seed: int = 0) -> dict[str, np.ndarray]:
+    """GMR on random subsets of groups the size of a small test split: how far one such split's figure
+    can be trusted.
+
+    Args:
+        generated: method name -> (g, 72) group features (:func:`troupe.metrics.kinetic.group_kinetic_features`), row i danced
+            to the track of ``reference``'s row i.
+        reference: (g, 72) the real groups' features.
+        size: groups per subset, 2 <= size and 2 * size <= g.
+        draws: how many subsets.
+        seed: seed of the draws.
+
+    Returns:
+        method name -> (draws,) GMR of that method's groups on a subset against the real groups of the
+        same subset, the same subsets for every method; and ``"real"``: the real groups of a second,
+        disjoint subset against the first, what real dances of other tracks score.
+    """
+    g = reference.shape[0]
+    if size < 2 or 2 * size > g:
+        raise ValueError(f"subsets of {size} groups need 2 <= size and 2 * size <= {g} groups")
+    for name, feats in generated.items():
+        if feats.shape != reference.shape:
+            raise ValueError(f"{name}: features {feats.shape} do not match the reference's {reference.shape}")
+    rng = np.random.default_rng(seed)
+    out = {name: np.empty(draws) for name in ("real", *generated)}
+    for i in range(draws):
+        order = rng.permutation(g)
+        ref, other = order[:size], order[size:2 * size]
+        out["real"][i] = gmr(reference[other], reference[ref])
+        for name, feats in generated.items():
+            out[name][i] = gmr(feats[ref], reference[ref])
+    return out
+
+
 def _prepare(features: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-frame features (t, c) -> (compared vectors, their unit rows, which rows are non-zero)."""
     if mode not in GMC_MODES:
