@@ -27,8 +27,8 @@ from troupe.model.pdvae import PDVAE
 from troupe.motion import MotionLayout
 
 
-def measure(name: str, steps: int, warmup: int, batch: int | None, device: str, sets: list[str] = ()) -> dict:
-    cfg = override(preset(name), list(sets))
+def measure(name: str, cfg, steps: int, warmup: int, batch: int | None, device: str, sets: list[str] = ()) -> dict:
+    """Time ``steps`` optimiser steps of ``cfg`` (preset ``name`` changed by ``sets``) -> one JSON row."""
     b = batch or cfg.optim.batch_size
     m, t = cfg.data.max_dancers, cfg.model.window
     model = PDVAE(cfg.model).to(device)
@@ -77,11 +77,10 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results/train.json")
     args = parser.parse_args()
     try:
-        for p in args.presets:
-            override(preset(p), args.set)
+        configs = {p: override(preset(p), args.set) for p in args.presets}
     except TroupeError as e:
         parser.error(str(e))
-    results = [measure(p, args.steps, args.warmup, args.paper_batch if p == "paper" and args.device == "cpu"
+    results = [measure(p, configs[p], args.steps, args.warmup, args.paper_batch if p == "paper" and args.device == "cpu"
                        else None, args.device, args.set) for p in args.presets]
     out = {
         "benchmark": "train", "troupe_version": __version__, "device": args.device,
