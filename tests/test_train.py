@@ -55,7 +55,7 @@ def test_checkpoint_rebuilds_the_exact_model(run, small_dataset):
 def test_bad_checkpoints_are_refused(run, tmp_path):
     junk = tmp_path / "junk.ckpt"
     junk.write_bytes(os.urandom(256))
-    with pytest.raises(TroupeError, match="not a readable troupe checkpoint"):
+    with pytest.raises(TroupeError, match="not a troupe checkpoint"):
         load_checkpoint(junk)
     with pytest.raises(TroupeError, match="not found"):
         load_checkpoint(tmp_path / "missing.ckpt")

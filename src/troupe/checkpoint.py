@@ -7,7 +7,9 @@ Lightning (about 3 s of a ``troupe generate`` run here).
 from __future__ import annotations
 
 import os
+import re
 import warnings
+import zipfile
 from pathlib import Path
 
 import torch
@@ -43,9 +45,7 @@ def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start
 
     Drops optimizer and loop state; :func:`load_checkpoint` reads it like any checkpoint.
     """
-    ckpt = torch.load(src, map_location="cpu", weights_only=True)
-    if "troupe" not in ckpt:
-        raise TroupeError(f"{src} is not a troupe checkpoint")
+    ckpt = read_checkpoint(src)
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in ckpt["state_dict"].items()}
     info = dict(ckpt["troupe"])
     if start_mixture is not None:
@@ -105,40 +105,135 @@ def average_checkpoints(srcs: list[str | Path], dst: str | Path, weights: list[f
     return Path(dst)
 
 
-def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE, TrainConfig, dict]:
-    """Rebuild the exact model of a checkpoint -> (model in eval mode, its config, the raw checkpoint dict).
+def _size(n: int) -> str:
+    """A file size for a message: ``"812 bytes"``, ``"1,989,477 bytes"``."""
+    return f"{n:,} bytes"
 
-    Loads with ``weights_only=True`` (no code from the file runs). Raises TroupeError for
-    files that are not troupe checkpoints or were written by an incompatible troupe.
+
+#: The first bytes of PyTorch's legacy (pre-1.6, non-zip) format: pickle protocol 2, then its magic number.
+_LEGACY_TORCH = b"\x80\x02\x8a\x0a\x6c\xfc\x9c\x46\xf9\x20\x6a\xa8\x50\x19"
+
+
+def _check_whole(path: Path) -> None:
+    """Refuse an empty, truncated or damaged file before torch reads it (torch checks no checksums).
+
+    A zip archive (what ``torch.save`` writes) must have its directory at the end and every
+    member must match its CRC-32, which catches flipped bytes inside the weights too; one pass
+    over the file, about a second per GB.
+    """
+    size = path.stat().st_size
+    where = f"checkpoint {path} ({_size(size)})"
+    again = "copy or download it again"
+    if size == 0:
+        raise TroupeError(f"{where} is empty; {again}")
+    with open(path, "rb") as f:
+        if f.read(4) != b"PK\x03\x04":
+            return  # not a zip: torch's legacy format, or no PyTorch file at all (see _unloadable)
+    if not zipfile.is_zipfile(path):  # the directory at a zip's end is missing
+        raise TroupeError(f"{where} is truncated: its end is missing (an interrupted download or copy?); {again}")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = zf.namelist()
+            bad = zf.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError, RuntimeError):
+        bad = "?"
+    if bad is not None:
+        raise TroupeError(f"{where} is damaged: its data fail their checksums; {again}")
+    if not any(n.endswith("/data.pkl") for n in names):
+        raise TroupeError(f"{path} is a zip archive, not a troupe checkpoint")
+
+
+def _unloadable(path: Path, exc: Exception) -> TroupeError:
+    """Why ``torch.load`` refused a file that :func:`_check_whole` passed, in the user's words."""
+    with open(path, "rb") as f:
+        head = f.read(len(_LEGACY_TORCH))
+    if head.startswith(b"PK\x03\x04"):  # whole and a PyTorch file: the weights-only reader refused its objects
+        found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        what = f" ({found.group(1)})" if found else ""
+        return TroupeError(f"{path} is not a troupe checkpoint: a PyTorch file holding Python objects{what}, "
+                           "which troupe never loads (its own checkpoints hold only tensors and plain data)")
+    size = _size(path.stat().st_size)
+    if head.startswith(_LEGACY_TORCH):
+        return TroupeError(f"checkpoint {path} ({size}) is damaged or not a troupe checkpoint: an old-format "
+                           "PyTorch file that does not read")
+    return TroupeError(f"{path} is not a troupe checkpoint: not a PyTorch file at all ({size})")
+
+
+def read_checkpoint(path: str | Path, map_location: str = "cpu", mmap: bool = False) -> dict:
+    """A troupe checkpoint's raw dict, from a file checked to be one that this troupe can read.
+
+    Loads with ``weights_only=True`` (no code from the file runs). Every failure is a one-line
+    TroupeError in the user's words: a missing, empty, truncated or damaged file; a file that is
+    no troupe checkpoint (random bytes, a plain torch file, another model's Lightning checkpoint);
+    a checkpoint of another major troupe version.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TroupeError(f"checkpoint {path} is a folder; give a .ckpt file")
     if not path.is_file():
         raise TroupeError(f"checkpoint {path} not found")
+    _check_whole(path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. torch's note on a foreign file's pickle protocol
-            ckpt = torch.load(path, map_location=map_location, weights_only=True)
+            ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap or None)
     except Exception as exc:  # torch raises many types for foreign or corrupt files
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise TroupeError(f"{path} is not a readable troupe checkpoint ({first[:160]})") from None
-    if not isinstance(ckpt, dict) or "troupe" not in ckpt or "state_dict" not in ckpt:
-        raise TroupeError(f"{path} is not a troupe checkpoint (no troupe metadata)")
+        raise _unloadable(path, exc) from None
+    if not isinstance(ckpt, dict):
+        raise TroupeError(f"{path} is not a troupe checkpoint: a PyTorch file holding a {type(ckpt).__name__}, "
+                          "not a checkpoint")
+    if "troupe" not in ckpt:
+        if "pytorch-lightning_version" in ckpt:
+            what = "a Lightning checkpoint of another model"
+        elif "state_dict" in ckpt:
+            what = "a PyTorch checkpoint"
+        else:
+            keys = [str(k) for k in ckpt][:3]
+            what = f"a plain PyTorch file (keys: {', '.join(keys)})" if keys else "an empty PyTorch dict"
+        raise TroupeError(f"{path} is not a troupe checkpoint: {what}, without troupe's metadata")
     info = ckpt["troupe"]
-    if not isinstance(info, dict) or not isinstance(info.get("config"), dict) or not isinstance(ckpt["state_dict"],
-                                                                                               dict):
-        raise TroupeError(f"{path} is not a troupe checkpoint (damaged metadata)")
-    major = str(info.get("version", "0")).split(".")[0]
-    if major != __version__.split(".")[0]:
-        raise TroupeError(f"{path} was written by troupe {info.get('version')}, which this troupe "
-                          f"{__version__} cannot read; use a matching troupe version")
-    cfg = TrainConfig.from_dict(info["config"])
+    if not isinstance(info, dict) or not isinstance(info.get("config"), dict) or not isinstance(
+            ckpt.get("state_dict"), dict):
+        raise TroupeError(f"{path} is a damaged troupe checkpoint (its metadata or weights are missing)")
+    written = info.get("version")
+    if not isinstance(written, str) or not written:
+        raise TroupeError(f"{path} is a damaged troupe checkpoint (it records no troupe version)")
+    if written.split(".")[0] != __version__.split(".")[0]:
+        raise TroupeError(f"{path} was written by troupe {written}, which this troupe {__version__} cannot read "
+                          f"(checkpoints carry over within one major version); use troupe {written} or retrain")
+    return ckpt
+
+
+def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE, TrainConfig, dict]:
+    """Rebuild the exact model of a checkpoint -> (model in eval mode, its config, the raw checkpoint dict).
+
+    Reads it with :func:`read_checkpoint` (so no code from the file runs, and every unusable file
+    is a one-line TroupeError), then checks its config and weights.
+    """
+    path = Path(path)
+    ckpt = read_checkpoint(path, map_location)
+    info = ckpt["troupe"]
+    written = str(info.get("version"))
+    newer = f"was written by troupe {written}; this troupe {__version__}" if written != __version__ else ""
+    try:
+        cfg = TrainConfig.from_dict(info["config"])
+    except TroupeError as exc:
+        if newer:
+            raise TroupeError(f"{path} {newer} does not know its model's settings ({exc}); use troupe "
+                              f"{written}") from None
+        raise TroupeError(f"{path} is a damaged troupe checkpoint ({exc})") from None
     model = PDVAE(cfg.model)
     state = {k[len("model."):]: v for k, v in ckpt["state_dict"].items() if isinstance(k, str) and k.startswith("model.")}
     bad = [k for k, v in state.items() if not isinstance(v, torch.Tensor) or not torch.isfinite(v.float()).all()]
     if bad:
         raise TroupeError(f"{path}: damaged weights (NaN, inf or not tensors in {_first_and_more(bad)})")
-    try:
-        model.load_state_dict(state)
-    except RuntimeError as exc:
-        raise TroupeError(f"{path}: weights do not match its own config ({str(exc).splitlines()[0]})") from None
+    ours = model.state_dict()
+    misfit = sorted(set(ours) ^ set(state)) or [k for k, v in state.items() if v.shape != ours[k].shape]
+    if misfit:
+        what = f"{_first_and_more(misfit)} missing, extra or of another shape"
+        if newer:
+            raise TroupeError(f"{path} {newer} builds another model from its config ({what}); use troupe "
+                              f"{written}")
+        raise TroupeError(f"{path}: weights do not match its own config ({what})")
+    model.load_state_dict(state)
     return model.eval(), cfg, ckpt

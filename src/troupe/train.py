@@ -30,7 +30,7 @@ from torch.utils.data import DataLoader
 from troupe import __version__
 # the checkpoint functions are re-exported here for code that imports them from troupe.train
 from troupe.checkpoint import (SHIPPED_NAME, _first_and_more, export_checkpoint, load_checkpoint,  # noqa: F401
-                              shipped_checkpoint)
+                              read_checkpoint, shipped_checkpoint)
 from troupe.config import LossConfig, TrainConfig
 from troupe.csvlog import AppendingCSVLogger
 from troupe.data import gdance
@@ -307,7 +307,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
                                             enable_version_counter=False),
         _EpochSetter(),
     ]
-    resume_step = int(torch.load(ckpt_path, weights_only=True, mmap=True)["global_step"]) if ckpt_path else None
+    resume_step = int(read_checkpoint(ckpt_path, mmap=True).get("global_step", 0)) if ckpt_path else None
     logger = AppendingCSVLogger(out, resume_step=resume_step)
     trainer = L.Trainer(
         max_steps=o.max_steps, accelerator=accelerator, devices=devices, num_nodes=num_nodes, strategy=strategy,
