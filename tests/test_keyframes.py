@@ -12,10 +12,11 @@ from cli_helpers import assert_one_line_error, run_cli
 from troupe import metrics as M
 from troupe.choreography import Choreography
 from troupe.data import music_synth
+from troupe.constants import MAX_TRAVEL_SPEED
 from troupe.errors import TroupeError
 from troupe.generate import DanceGenerator
-from troupe.keyframes import (Keyframes, facing_degrees, formation_keyframes, keyframe_frames, load_keyframes,
-                              parse_keyframes, section_times)
+from troupe.keyframes import (Keyframes, facing_degrees, follow_paths, formation_keyframes, keyframe_frames,
+                              load_keyframes, parse_keyframes, section_times)
 
 #: The capsule pass keeps bodies apart over hitting a keyframe exactly: in a tight formation a
 #: dancer whose arms swing wide is moved off its spot (benchmarks/footwork.py: up to 0.2-0.4 m for
@@ -109,6 +110,53 @@ BAD = [
 def test_bad_keyframe_files_say_what_is_wrong(data, message):
     with pytest.raises(TroupeError, match=message):
         parse_keyframes(data)
+
+
+def two_keys(second_time, second_positions, first=((0.0, 0.0), (2.0, 0.0))):
+    return {"keyframes": [{"time": 0, "positions": [list(p) for p in first]},
+                          {"time": second_time, "positions": [list(p) for p in second_positions]}]}
+
+
+def test_keyframes_faster_than_a_dancer_are_refused_naming_dancer_time_and_speed():
+    with pytest.raises(TroupeError) as info:
+        parse_keyframes(two_keys(1, [(50, 0), (2, 0)]), source="keys.json")
+    message = str(info.value)
+    assert message.startswith("keys.json: dancer 0 ") and "(at 1 s)" in message and "50.0 m/s" in message
+    assert f"at most {MAX_TRAVEL_SPEED:g} m/s" in message and "\n" not in message
+    # the fastest dancer of the first keyframe out of reach is named; the distance is straight-line (3-4-5)
+    def later(time):
+        hold = two_keys(2, [(0, 0), (2, 0)])["keyframes"]
+        return {"keyframes": [*hold, {"time": time, "positions": [[0, 0], [5, 4]]}]}
+
+    parse_keyframes(later(4))  # 5 m in 2 s
+    with pytest.raises(TroupeError, match=r"dancer 1 would need 3\.3 m/s to reach keyframe 2 \(at 3\.5 s\)"):
+        parse_keyframes(later(3.5))  # 5 m in 1.5 s
+    # just under the limit is accepted, just over is not
+    below, above = 0.98 * MAX_TRAVEL_SPEED, 1.02 * MAX_TRAVEL_SPEED
+    parse_keyframes(two_keys(2, [(2 * below, 0), (2, 0)]))
+    with pytest.raises(TroupeError, match="dancer 0 would need"):
+        parse_keyframes(two_keys(2, [(2 * above, 0), (2, 0)]))
+
+
+def test_keyframes_after_the_end_of_the_dance_are_refused():
+    keys = parse_keyframes(two_keys(500, [(1, 0), (3, 0)]), source="late.json")
+    with pytest.raises(TroupeError) as info:
+        follow_paths(np.zeros((2, 300, 2), np.float32), keys, 30)
+    assert str(info.value) == ("late.json: keyframe 1 is at 500 s, after the end of the dance (10.0 s long: the "
+                               "music, or --duration); keyframes must fall within it")
+    at_end = parse_keyframes(two_keys(10, [(1, 0), (3, 0)]))  # a keyframe at the very end is the last frame
+    assert np.allclose(follow_paths(np.zeros((2, 300, 2), np.float32), at_end, 30)[:, -1], [[1, 0], [3, 0]])
+
+
+def test_command_line_refuses_impossible_keyframes_in_one_line(song, tmp_path, capsys):
+    for name, keys, words in [("fast", two_keys(1, [(50, 0), (2, 0)]), ("dancer 0", "50.0 m/s", "at 1 s")),
+                              ("late", two_keys(6, [(1, 0), (3, 0)]), ("at 6 s", "4.0 s long"))]:
+        (tmp_path / f"{name}.json").write_text(json.dumps(keys))
+        code, _, err = run_cli(["generate", str(song), "--dancers", "2", "--keyframes", str(tmp_path / f"{name}.json"),
+                                "--duration", "4", "--quiet", "--out", str(tmp_path / f"{name}.npz")], capsys)
+        assert code == 2 and all(w in err for w in words), err
+        assert_one_line_error(err)
+        assert not (tmp_path / f"{name}.npz").exists()
 
 
 json_values = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4),

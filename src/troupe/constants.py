@@ -27,3 +27,8 @@ DEFAULT_UNISON = 0.0
 
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000
+
+
+#: The fastest a dancer may travel between two keyframes (m/s, the straight-line distance over the
+#: interval; a jog, where a sprinter runs 10): keyframes that need more are refused (:mod:`troupe.keyframes`).
+MAX_TRAVEL_SPEED = 3.0

@@ -9,7 +9,10 @@ The file format (``--keyframes FILE.json``)::
                    {"time": 12.5, "positions": [[x, z], ...], "facing": [deg, ...]}, ...]}
 
 one entry per dancer in every ``positions`` (and ``facing``, which is optional), times in
-seconds, increasing. Dancers may swap places: entry i is always dancer i.
+seconds, increasing. Dancers may swap places: entry i is always dancer i. The first keyframe's
+positions are where the dancers start. A keyframe that would need a dancer to travel faster
+than :data:`troupe.constants.MAX_TRAVEL_SPEED` (straight-line distance over the time since the
+previous keyframe) is refused, and so is one after the end of the dance.
 
 How the dancers follow them (:func:`follow_paths`): the global motion predictor generates
 each dancer's own travel as usual; then a correction c_i(t) is added to dancer i's floor
@@ -31,12 +34,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from troupe.constants import MAX_TRAVEL_SPEED
 from troupe.errors import TroupeError
 from troupe.start_positions import FORMATIONS, check_spacing, formation
 
@@ -54,6 +58,8 @@ class Keyframes:
     times: np.ndarray
     positions: np.ndarray
     facing: np.ndarray | None = None
+    #: Where they came from, for error messages: the file, or the option that built them.
+    source: str = field(default="keyframes", compare=False)
 
     @property
     def num_dancers(self) -> int:
@@ -62,7 +68,7 @@ class Keyframes:
     def subset(self, dancers) -> "Keyframes":
         """The keyframes of some dancers (an index or slice along the dancer axis)."""
         return Keyframes(self.times, self.positions[:, dancers],
-                         None if self.facing is None else self.facing[:, dancers])
+                         None if self.facing is None else self.facing[:, dancers], self.source)
 
     def to_json(self) -> dict:
         out = []
@@ -123,8 +129,39 @@ def parse_keyframes(data, dancers: int | None = None, source: str = "keyframes")
         except TroupeError as exc:
             raise TroupeError(f"{source}: keyframe {i}: {exc}") from None
     face = np.stack(facing)
-    return Keyframes(np.asarray(times), np.stack(positions).astype(np.float32),
-                     None if np.isnan(face).all() else face)
+    keys = Keyframes(np.asarray(times), np.stack(positions).astype(np.float32),
+                     None if np.isnan(face).all() else face, source)
+    check_speed(keys)
+    return keys
+
+
+def check_speed(keys: Keyframes) -> None:
+    """Refuse keyframes that need a dancer to travel faster than a human can (MAX_TRAVEL_SPEED).
+
+    The speed is the straight-line distance from one keyframe's position to the next over the
+    time between them; the first is the start, so nothing comes before it. TroupeError names the
+    first keyframe that needs too much, its fastest dancer and the speed.
+    """
+    dist = np.linalg.norm(np.diff(keys.positions.astype(np.float64), axis=0), axis=-1)  # (k - 1, n)
+    speed = dist / np.diff(keys.times)[:, None]
+    too_fast = np.flatnonzero((speed > MAX_TRAVEL_SPEED).any(axis=1))
+    source = keys.source
+    if len(too_fast):
+        k = int(too_fast[0])
+        i = int(np.argmax(speed[k]))
+        gap = keys.times[k + 1] - keys.times[k]
+        raise TroupeError(f"{source}: dancer {i} would need {speed[k, i]:.1f} m/s to reach keyframe {k + 1} "
+                          f"(at {keys.times[k + 1]:g} s): {dist[k, i]:.1f} m in {gap:g} s from keyframe {k}; a "
+                          f"dancer travels at most {MAX_TRAVEL_SPEED:g} m/s, so give it more time or a nearer place")
+
+
+def check_within(keys: Keyframes, seconds: float) -> None:
+    """Refuse keyframes after the end of a dance ``seconds`` long (the music's, or ``--duration``)."""
+    late = np.flatnonzero(keys.times > seconds + 1e-6)
+    if len(late):
+        k = int(late[0])
+        raise TroupeError(f"{keys.source}: keyframe {k} is at {keys.times[k]:g} s, after the end of the dance "
+                          f"({seconds:.1f} s long: the music, or --duration); keyframes must fall within it")
 
 
 def load_keyframes(path: str | Path, dancers: int | None = None) -> Keyframes:
@@ -172,7 +209,7 @@ def formation_keyframes(names: list[str], dancers: int, times: list[float], dura
         slots = target[cols]
         key_t.append(t)  # ... and in the new one at the change time
         key_p.append(slots)
-    return Keyframes(np.asarray(key_t), np.stack(key_p).astype(np.float32))
+    return Keyframes(np.asarray(key_t), np.stack(key_p).astype(np.float32), source="--formations")
 
 
 def section_times(features: np.ndarray, fps: int, every_s: float = 12.0) -> list[float]:
@@ -229,6 +266,7 @@ def follow_paths(root_xz: np.ndarray, keys: Keyframes, fps: int) -> np.ndarray:
     n, t, _ = root_xz.shape
     if keys.num_dancers != n:
         raise TroupeError(f"the keyframes list {keys.num_dancers} dancers, the dance has {n}")
+    check_within(keys, t / fps)
     at = keyframe_frames(keys, fps, t)
     positions = keys.positions
     if at[-1] < t - 1:  # the last keyframe is held to the end (the model's own travel would drift off)
