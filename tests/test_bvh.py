@@ -124,6 +124,24 @@ def test_parser_channel_orders_six_channel_joints_and_centimetres(tmp_path):
     np.testing.assert_allclose(doc.world_positions(units="m"), world * 100.0)
 
 
+def test_a_root_without_channels_is_split_into_the_skeletons_it_holds():
+    """A group file: ROOT ``Stage`` (offset, no channels) holding two skeletons, one whose root has
+    position channels and one whose root has rotations only; each part keeps its world motion."""
+    text = HAND_MADE.replace("ROOT Base", "ROOT Stage\r\n{\r\n  OFFSET 7 -1 4\r\n  CHANNELS 0\r\n  JOINT Base", 1)
+    text = text.replace("MOTION", "  JOINT Other\r\n  {\r\n    OFFSET 1 1 1\r\n    CHANNELS 1 Yrotation\r\n"
+                        "    End Site\r\n    {\r\n      OFFSET 0 50 0\r\n    }\r\n  }\r\n}\r\nMOTION", 1)
+    lines = text.split("\r\n")
+    lines[-3] += "   90"  # Other's Yrotation, frame 0 and 1
+    lines[-2] += "   0"
+    doc = bvh.parse_bvh("\r\n".join(lines))
+    parts = doc.split_roots()
+    assert [p.names for p in parts] == [("Base", "Mid", "Tip", "Tip_end"), ("Other", "Other_end")]
+    assert [p.parents[0] for p in parts] == [-1, -1]
+    whole = doc.forward_kinematics()[0]
+    np.testing.assert_allclose(np.concatenate([p.forward_kinematics()[0] for p in parts], axis=1), whole[:, 1:],
+                               atol=1e-9)
+
+
 def test_units_are_guessed_from_the_skeleton_size():
     doc = bvh.parse_bvh(HAND_MADE)
     for unit, scale in (("m", 0.01), ("in", 1 / 2.54), ("mm", 10.0)):

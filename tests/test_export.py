@@ -68,14 +68,15 @@ def test_euler_zyx_is_exact_including_gimbal_lock():
 # ----------------------------------------------------------------------------- BVH
 def _bvhio_fk(joint, parent=None, frame: int = 0, out=None) -> dict[str, np.ndarray]:
     """World joint positions of a bvhio joint tree at ``frame`` from bvhio's own
-    reading of the channels (its Euler -> quaternion) and the OFFSETs."""
+    reading of the channels (its Euler -> quaternion) and its local positions (the OFFSET,
+    or the position channels of a joint that has them)."""
     out = {} if out is None else out
     key = joint.Keyframes[frame]
     rot = np.array(glm.mat3_cast(key.Rotation))
     if parent is None:
         pos = np.array(key.Position)
     else:
-        pos = parent[0] + parent[1] @ np.array(joint.Offset)
+        pos = parent[0] + parent[1] @ np.array(key.Position)
         rot = parent[1] @ rot
     out[joint.Name] = pos
     for child in joint.Children:
@@ -107,41 +108,58 @@ def _elementary(axis: str, deg: float) -> np.ndarray:
             "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
 
 
-def test_bvh_one_file_in_metres_matches_troupe_fk(tmp_path):
-    """Several ROOTs in one file, parsed by the `bvh` package; our own FK of the raw
-    channels (rotations multiplied in the order the CHANNELS line lists them)."""
+def _bvh_package_fk(node, parent, values, out):
+    """World positions from the `bvh` package's reading of a joint tree: our own FK of the raw
+    channels (rotations multiplied in the order the CHANNELS line lists them), position
+    channels on any joint, consuming ``values`` (one frame's line) in hierarchy order."""
+    chans = node["CHANNELS"][1:]
+    vals = [float(values.pop(0)) for _ in chans]
+    rot = np.eye(3)
+    for ch, v in zip(chans, vals):
+        if ch.endswith("rotation"):
+            rot = rot @ _elementary(ch[0], v)
+    local = np.array([float(v) for v in node["OFFSET"]])
+    for k, axis in enumerate("XYZ"):  # a position channel replaces that part of the OFFSET
+        if axis + "position" in chans:
+            local[k] = vals[chans.index(axis + "position")]
+    pos, rot = (local, rot) if parent is None else (parent[0] + parent[1] @ local, parent[1] @ rot)
+    out[node.name] = pos
+    for child in node.filter("JOINT"):
+        _bvh_package_fk(child, (pos, rot), values, out)
+
+
+@pytest.mark.parametrize("units, scale", [("m", 1.0), ("cm", 100.0)])
+def test_bvh_one_file_is_one_hierarchy_that_both_parsers_read_whole(tmp_path, units, scale):
+    """One ROOT ``group`` (no offset, no channels) whose children are the dancers' pelvises with
+    the 6 root channels each: bvhio and the `bvh` package read every dancer, within 1 mm of FK."""
     chor = random_dance(n=3, t=5, seed=4)
-    (path,) = export(chor, "bvh", tmp_path / "group.bvh", one_file=True, units="m")
+    (path,) = export(chor, "bvh", tmp_path / "group.bvh", one_file=True, units=units)
+    names = [f"dancer{i:02d}_{skeleton.JOINT_NAMES[j]}" for i in range(chor.num_dancers) for j in HIERARCHY_ORDER]
+
     doc = bvh_parser.Bvh(path.read_text())
-    roots = list(doc.root.filter("ROOT"))
-    assert [r.name for r in roots] == ["dancer00_pelvis", "dancer01_pelvis", "dancer02_pelvis"]
+    (root,) = doc.root.filter("ROOT")
+    assert root.name == "group" and root["OFFSET"] == ["0.000000"] * 3 and root["CHANNELS"] == ["0"]
+    assert [c.name for c in root.filter("JOINT")] == ["dancer00_pelvis", "dancer01_pelvis", "dancer02_pelvis"]
+    assert doc.get_joints_names()[1:] == names
     assert doc.nframes == chor.num_frames and doc.frame_time == pytest.approx(1 / FPS, abs=1e-8)
     assert len(doc.frames[0]) == 3 * 75
-
-    def walk(node, parent, values, out):
-        chans = node["CHANNELS"][1:]
-        vals = [float(values.pop(0)) for _ in chans]
-        rot = np.eye(3)
-        for ch, v in zip(chans, vals):
-            if ch.endswith("rotation"):
-                rot = rot @ _elementary(ch[0], v)
-        if parent is None:
-            pos = np.array([vals[chans.index(a + "position")] for a in "XYZ"])
-        else:
-            offset = np.array([float(v) for v in node["OFFSET"]])
-            pos = parent[0] + parent[1] @ offset
-            rot = parent[1] @ rot
-        out[node.name] = pos
-        for child in node.filter("JOINT"):
-            walk(child, (pos, rot), values, out)
-
     for t in range(chor.num_frames):
         values, world = list(doc.frames[t]), {}
-        for root in roots:
-            walk(root, None, values, world)
+        _bvh_package_fk(root, None, values, world)
         assert not values
         for i in range(chor.num_dancers):
-            got = np.array([world[f"dancer{i:02d}_{name}"] for name in skeleton.JOINT_NAMES])
+            got = np.array([world[f"dancer{i:02d}_{name}"] for name in skeleton.JOINT_NAMES]) / scale
+            np.testing.assert_allclose(got, chor.joints[i, t], atol=1e-3)
+
+    group = bvhio.readAsBvh(str(path))
+    assert group.Root.Name == "group" and group.Root.Channels == [] and group.FrameCount == chor.num_frames
+    assert [j.Name for j, _, _ in group.Root.layout()][1:] == names
+    for pelvis in group.Root.Children:
+        assert pelvis.Channels == ["Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"]
+    for t in range(chor.num_frames):
+        world = _bvhio_fk(group.Root, frame=t)
+        for i in range(chor.num_dancers):
+            got = np.array([world[f"dancer{i:02d}_{name}"] for name in skeleton.JOINT_NAMES]) / scale
             np.testing.assert_allclose(got, chor.joints[i, t], atol=1e-3)
 
 

@@ -231,7 +231,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     export.add_argument("--out", required=True,
                         help="bvh: a folder, NAME.bvh (-> NAME_00.bvh, ...) or a pattern with {i}; with "
                              "--one-file the .bvh file; gltf: FILE.glb; gdance: FILE.pkl")
-    export.add_argument("--one-file", action="store_true", help="bvh: all dancers in one file, one ROOT each")
+    export.add_argument("--one-file", action="store_true", help="bvh: all dancers in one file, one hierarchy (ROOT group)")
     export.add_argument("--units", choices=("cm", "m"), help="bvh: length unit (default cm)")
     export.add_argument("--duration", type=seconds, help="export only the first SECONDS")
     export.add_argument("--overwrite", action="store_true", help="replace existing files")

@@ -96,14 +96,31 @@ class BVH:
         return out
 
     def split_roots(self) -> list["BVH"]:
-        """One BVH per ROOT hierarchy (a group file holds one skeleton per dancer)."""
+        """One BVH per skeleton: per ROOT hierarchy, and per child of a ROOT without channels.
+
+        A group file holds one skeleton per dancer, either as ROOTs one after another or (troupe's
+        ``--one-file``) as the children of one ROOT that has no channels, which only gathers them:
+        each child becomes a root placed at that ROOT's offset plus its own.
+        """
         roots = [j for j, p in enumerate(self.parents) if p < 0] + [len(self.names)]
+        parts = []  # (first joint, end, offset added to the first joint); a hierarchy is contiguous
+        for a, b in zip(roots[:-1], roots[1:]):
+            kids = [j for j in range(a + 1, b) if self.parents[j] == a]
+            if self.channels[a] or not kids:
+                parts.append((a, b, np.zeros(3)))
+            else:
+                parts.extend((c, d, self.offsets[a]) for c, d in zip(kids, kids[1:] + [b]))
         widths = np.cumsum([0] + [len(c) for c in self.channels])
         out = []
-        for a, b in zip(roots[:-1], roots[1:]):  # a hierarchy's joints and channels are contiguous
-            out.append(BVH(names=self.names[a:b], parents=tuple(p - a if p >= 0 else -1 for p in self.parents[a:b]),
-                           offsets=self.offsets[a:b], channels=self.channels[a:b], frame_time=self.frame_time,
-                           motion=self.motion[:, widths[a]:widths[b]], source=self.source))
+        for a, b, shift in parts:
+            offsets, motion = self.offsets[a:b].copy(), self.motion[:, widths[a]:widths[b]].copy()
+            offsets[0] += shift
+            for column, chan in enumerate(self.channels[a]):  # a position channel replaces the offset
+                if chan.endswith("position"):
+                    motion[:, column] += shift["xyz".index(chan[0].lower())]
+            out.append(BVH(names=self.names[a:b], parents=tuple(p - a if p >= a else -1 for p in self.parents[a:b]),
+                           offsets=offsets, channels=self.channels[a:b], frame_time=self.frame_time,
+                           motion=motion, source=self.source))
         return out
 
     def world_positions(self, units: str | float = "auto") -> np.ndarray:

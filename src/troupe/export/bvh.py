@@ -20,10 +20,14 @@ Units: centimetres by default (what Blender's importer and Mixamo rigs expect),
 or metres. ``Frame Time`` is ``1 / fps``. Each leaf (feet, hands, head) ends in an
 ``End Site`` half its bone's length further along the bone.
 
-One file per dancer (default), or one file per group: the dancers as separate
-``ROOT`` hierarchies one after another, their joint names prefixed
-``dancerNN_`` so they stay unique, and one motion line per frame holding all
-dancers' channels in hierarchy order.
+One file per dancer (default), or one file per group: one hierarchy whose ``ROOT``
+:data:`GROUP_ROOT` has a zero OFFSET and ``CHANNELS 0`` and whose children are the
+dancers' pelvises, each a ``JOINT`` with the 6 root channels above (position channels on
+a non-root joint are plain BVH: they replace its OFFSET, as Blender, bvhio and bvh read
+them; the group root adds nothing, so every pelvis moves exactly as its own ROOT would),
+joint names prefixed ``dancerNN_`` so they stay unique, and one motion line per frame
+holding all dancers' channels in hierarchy order. Parsers that stop at the first ROOT
+(bvh) or refuse a second one (bvhio) read the whole group this way.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ from troupe.fileio import atomic_path
 UNITS: dict[str, float] = {"cm": 100.0, "m": 1.0}
 ROOT_CHANNELS: tuple[str, ...] = ("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")
 JOINT_CHANNELS: tuple[str, ...] = ("Zrotation", "Yrotation", "Xrotation")
+#: The root joint of a one-file group BVH: no offset, no channels, every dancer's pelvis a child.
+GROUP_ROOT = "group"
 _GIMBAL_EPS = 1e-9
 _ROWS_PER_WRITE = 512  # motion lines formatted per write call
 
@@ -122,17 +128,19 @@ def _end_site(j: int) -> np.ndarray:
     return 0.5 * skeleton.REST_OFFSETS[j].astype(np.float64)
 
 
-def hierarchy_text(prefix: str = "", units: str = "cm") -> str:
-    """The ``ROOT`` block of one dancer, joint names prefixed with ``prefix``."""
+def hierarchy_text(prefix: str = "", units: str = "cm", depth: int = 0) -> str:
+    """The block of one dancer, joint names prefixed with ``prefix``: its ``ROOT``, or with
+    ``depth`` > 0 a ``JOINT`` (still with the 6 root channels) nested that deep in a group."""
     scale = _scale(units)
     lines: list[str] = []
+    top = depth
 
     def vec(v: np.ndarray) -> str:
         return " ".join(f"{c * scale:.6f}" for c in v)
 
     def joint(j: int, depth: int) -> None:
         pad = "  " * depth
-        lines.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'} {prefix}{skeleton.JOINT_NAMES[j]}")
+        lines.append(f"{pad}{'ROOT' if j == 0 and top == 0 else 'JOINT'} {prefix}{skeleton.JOINT_NAMES[j]}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {vec(skeleton.REST_OFFSETS[j])}")
         chans = ROOT_CHANNELS if j == 0 else JOINT_CHANNELS
@@ -143,17 +151,23 @@ def hierarchy_text(prefix: str = "", units: str = "cm") -> str:
             lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {vec(_end_site(j))}", f"{pad}  }}"])
         lines.append(f"{pad}}}")
 
-    joint(0, 0)
+    joint(0, top)
     return "\n".join(lines) + "\n"
 
 
-def _write_file(path: Path, prefixes: list[str], channels: list[np.ndarray], fps: int, units: str) -> None:
-    """One BVH file with a ROOT per entry of ``prefixes`` and motion ``channels`` (t, 75) each."""
+def _write_file(path: Path, prefixes: list[str], channels: list[np.ndarray], fps: int, units: str,
+                group: bool = False) -> None:
+    """One BVH file: one dancer's ROOT, or with ``group`` the ROOT :data:`GROUP_ROOT` holding a dancer
+    per entry of ``prefixes``; motion ``channels`` (t, 75) each."""
     frames = channels[0].shape[0]
     with open(path, "w", encoding="ascii", newline="\n") as fh:
         fh.write("HIERARCHY\n")
+        if group:
+            fh.write(f"ROOT {GROUP_ROOT}\n{{\n  OFFSET 0.000000 0.000000 0.000000\n  CHANNELS 0\n")
         for prefix in prefixes:
-            fh.write(hierarchy_text(prefix, units))
+            fh.write(hierarchy_text(prefix, units, depth=int(group)))
+        if group:
+            fh.write("}\n")
         fh.write(f"MOTION\nFrames: {frames}\nFrame Time: {1.0 / fps:.8f}\n")
         data = np.concatenate(channels, axis=1)  # (t, 75 n)
         line = " ".join(["%.6f"] * data.shape[1]) + "\n"
@@ -206,7 +220,7 @@ def write_bvh(chor: Choreography, out: str | os.PathLike, *, one_file: bool = Fa
             raise TroupeError(f"--one-file writes one .bvh file; give a name ending in .bvh, not {path}")
         width = max(2, len(str(n - 1)))
         with atomic_path(path, overwrite) as tmp:
-            _write_file(tmp, [f"dancer{i:0{width}d}_" for i in range(n)], channels, chor.fps, units)
+            _write_file(tmp, [f"dancer{i:0{width}d}_" for i in range(n)], channels, chor.fps, units, group=True)
         return [path]
     paths = dancer_paths(out, n)
     made: list[Path] = []
