@@ -14,7 +14,9 @@ import soundfile as sf
 from troupe import render, skeleton
 from troupe.camera import Camera, camera_path, draw_order, fit_camera, padded_bounds, project_points, yaw_matrix
 from troupe.cli import main
+from troupe.choreography import Choreography
 from troupe.errors import TroupeError
+from troupe.palette import DANCER_COLORS, dancer_rgb
 from troupe.render import render_video
 
 W, H, T, FPS = 160, 96, 20, 30
@@ -113,7 +115,7 @@ def test_near_dancer_covers_far_dancer_and_each_has_its_colour():
     scene = render._Scene(cam, frame[:, None], None)
     image = np.asarray(scene.render(frame, cam))[..., :3].astype(int)
     chest = np.round(project_points(frame[0, skeleton.JOINT_INDEX["spine3"]], cam)).astype(int)
-    colour0 = np.round(255 * np.array(matplotlib.colormaps[render.PALETTE].colors[0])).astype(int)
+    colour0 = np.round(255 * dancer_rgb(1)[0]).astype(int)
     assert np.abs(image[chest[1], chest[0]] - colour0).max() < 40  # the near dancer's colour, not the far one's
     frame[1, :, 0] += 3.0  # side by side: both colours on screen
     scene = render._Scene(cam, frame[:, None], None)
@@ -172,10 +174,72 @@ def test_silent_single_frame_single_dancer(tmp_path):
     assert "Audio:" not in ffmpeg_info(out)
 
 
-def test_many_dancers_get_colours():
-    colors = render._dancer_colors(12)
-    assert colors.shape == (12, len(skeleton.BONES), 4)
-    assert not np.allclose(colors[0], colors[1]) and np.allclose(colors[0], colors[10])
+def srgb_to_lab(rgb: np.ndarray) -> np.ndarray:
+    """sRGB (..., 3) in 0..1 -> CIE L*a*b* (D65), from the standard's formulas."""
+    rgb = np.asarray(rgb, np.float64)
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    to_xyz = np.array([[0.4124564, 0.3575761, 0.1804375], [0.2126729, 0.7151522, 0.0721750],
+                       [0.0193339, 0.1191920, 0.9503041]])
+    xyz = linear @ to_xyz.T / [0.95047, 1.0, 1.08883]
+    f = np.where(xyz > (6 / 29) ** 3, np.cbrt(xyz), xyz / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.stack((116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]), 200 * (f[..., 1] - f[..., 2])), -1)
+
+
+def test_srgb_to_lab_matches_published_values():
+    np.testing.assert_allclose(srgb_to_lab(np.array([1.0, 1.0, 1.0])), [100, 0, 0], atol=0.01)
+    np.testing.assert_allclose(srgb_to_lab(np.array([1.0, 0.0, 0.0])), [53.24, 80.09, 67.20], atol=0.05)
+    np.testing.assert_allclose(srgb_to_lab(np.array([0.0, 0.0, 1.0])), [32.30, 79.19, -107.86], atol=0.05)
+
+
+def test_twenty_dancers_have_clearly_different_colours_everywhere():
+    lab = srgb_to_lab(dancer_rgb(20))
+    delta_e = np.linalg.norm(lab[:, None] - lab[None], axis=-1)  # CIE76
+    np.fill_diagonal(delta_e, np.inf)
+    assert delta_e.min() > 15, np.unravel_index(delta_e.argmin(), delta_e.shape)
+    assert len(DANCER_COLORS) >= 20
+    sky = srgb_to_lab(np.array(matplotlib.colors.to_rgb(render._SKY)))
+    assert np.linalg.norm(lab - sky, axis=-1).min() > 15  # no dancer fades into the background
+    colors = render._dancer_colors(40)  # the video: each dancer's centre limbs in its colour, cycling after
+    centre = int(np.flatnonzero(render.BONE_SIDES == 0)[0])
+    assert colors.shape == (40, len(skeleton.BONES), 4)
+    np.testing.assert_allclose(colors[:, centre, :3], dancer_rgb(40))
+    assert np.allclose(colors[0], colors[len(DANCER_COLORS)])
+    # the browser viewer and the glTF meshes use the same colours
+    from troupe.export.gltf import build_gltf
+    from troupe.viewer import _colors
+
+    assert [c[1] for c in _colors()] == np.round(255 * dancer_rgb(len(DANCER_COLORS))).astype(int).tolist()
+    n = 20
+    poses = np.zeros((n, 2, 72), np.float32)
+    trans = np.zeros((n, 2, 3), np.float32) + [0, 0.9, 0]
+    doc = build_gltf(Choreography.from_smpl(poses, trans, FPS))
+    factors = np.array([m.pbrMetallicRoughness.baseColorFactor[:3] for m in doc.materials])
+    back = np.where(factors <= 0.0031308, 12.92 * factors, 1.055 * factors ** (1 / 2.4) - 0.055)  # linear -> sRGB
+    np.testing.assert_allclose(back, dancer_rgb(n), atol=1e-6)
+
+
+def test_numbers_are_written_above_each_head():
+    frame = group_motion(4, frames=1)[:, 0]
+    cam = fit_camera(frame, "front", W * 3, H * 3)
+    plain = np.asarray(render._Scene(cam, frame[:, None], None).render(frame, cam))[..., :3].astype(int)
+    numbered = np.asarray(render._Scene(cam, frame[:, None], None, numbers=True).render(frame, cam))[..., :3]
+    changed = np.abs(numbered.astype(int) - plain).max(-1) > 60
+    top = project_points(frame[:, skeleton.JOINT_INDEX["head"]] + [0, 0.3, 0], cam)  # (4, 2) a little above
+    for u, v in np.round(top).astype(int):
+        assert changed[v - 12:v + 12, u - 10:u + 10].sum() > 10  # ink right above every head ...
+    assert changed.sum() < 0.05 * changed.size  # ... and nowhere much else
+
+
+def test_cli_render_numbers(tmp_path, capsys):
+    dance = tmp_path / "d.npz"
+    trans = np.zeros((3, T, 3), np.float32) + [0, skeleton.REST_PELVIS_HEIGHT, 0]
+    trans[:, :, 0] += [[-1.2], [0.0], [1.2]]
+    Choreography.from_smpl(np.zeros((3, T, 72), np.float32), trans, FPS).save(dance)
+    out = tmp_path / "n.mp4"
+    code = main(["render", str(dance), "--no-music", "--numbers", "--width", str(W), "--height", str(H),
+                 "--quiet", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    assert len(decode(out)[1]) == T
 
 
 # ----------------------------------------------------------------------------- errors

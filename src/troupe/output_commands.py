@@ -77,7 +77,8 @@ def cmd_render(args: argparse.Namespace) -> None:
     joints = _crop(chor.joints, chor.fps, args.duration)
     music = _music_choice(args, music)
     out = render_video(joints, args.out, fps=chor.fps, music_path=music, camera=args.camera, width=args.width,
-                       height=args.height, title=args.title, progress=not args.quiet, overwrite=args.overwrite)
+                       height=args.height, title=args.title, progress=not args.quiet, overwrite=args.overwrite,
+                       numbers=args.numbers)
     print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / chor.fps:.1f} s, "
           f"{'music ' + music.name if music else 'no music'})")
 
@@ -221,6 +222,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     render.add_argument("--width", type=positive_int, default=960, help="pixels, even (default 960)")
     render.add_argument("--height", type=positive_int, default=540, help="pixels, even (default 540)")
     render.add_argument("--title", help="text in the top-left corner")
+    render.add_argument("--numbers", action="store_true", help="write each dancer's index (0, 1, ...) above its head")
     render.add_argument("--overwrite", action="store_true", help="replace an existing video")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
     render.set_defaults(func=cmd_render)

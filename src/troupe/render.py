@@ -32,6 +32,7 @@ from pathlib import Path
 import imageio_ffmpeg
 import matplotlib
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
@@ -43,6 +44,7 @@ from tqdm import tqdm
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.camera import CAMERA_NAMES, NEAR, Camera, camera_path, draw_order, padded_bounds
+from troupe.palette import dancer_rgb, limb_shades
 from troupe.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
 
@@ -55,7 +57,7 @@ _DPI = 100  # figure dpi; 1 point = _DPI / 72 pixels
 _PT_PER_PX = 72.0 / _DPI
 
 _SKY, _FLOOR, _GRID, _OUTLINE, _TEXT = "#f3f0e9", "#dedad1", "#bdb8ad", "#26262b", "#33333a"
-PALETTE = "tab10"  #: matplotlib colormap of the dancers' colours (the viewer and glTF use it too)
+_NUMBER_PT = 11  # size of a dancer's number (--numbers) at a 540-pixel-high video, points
 
 # Limb radius (metres) by the child joint's name with side prefix and digits removed.
 _RADIUS_BY_PART = {
@@ -96,12 +98,10 @@ def _clip_near(cam: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- scene
 def _dancer_colors(n: int) -> np.ndarray:
-    """Per-bone RGBA colours (n, B, 4): a qualitative colour per dancer (cycling), its
+    """Per-bone RGBA colours (n, B, 4): each dancer's colour (:mod:`troupe.palette`), its
     left limbs lighter and right limbs darker."""
-    palette = np.array(matplotlib.colormaps[PALETTE].colors)[:, :3]
-    base = palette[np.arange(n) % len(palette)][:, None, :]  # (n, 1, 3)
-    side = BONE_SIDES[None, :, None]
-    rgb = np.where(side > 0, base + (1 - base) * 0.3, np.where(side < 0, base * 0.75, base))
+    shades = limb_shades(dancer_rgb(n))  # (n, 3, 3): right, centre, left
+    rgb = shades[:, BONE_SIDES + 1]  # (n, B, 3)
     return np.concatenate((rgb, np.ones((n, len(BONES), 1))), axis=-1)
 
 
@@ -166,9 +166,10 @@ def _segment_affines(segs: np.ndarray) -> np.ndarray:
 class _Scene:
     """The one Agg figure: floor, grid, shadows, all bodies as one batch, title."""
 
-    def __init__(self, camera: Camera, joints: np.ndarray, title: str | None):
+    def __init__(self, camera: Camera, joints: np.ndarray, title: str | None, numbers: bool = False):
         """``camera`` is the first frame's; ``joints`` (N, T, 24, 3) metres sets the
-        floor's extent, the dancer count and the depth range of the fog."""
+        floor's extent, the dancer count and the depth range of the fog; ``numbers`` writes
+        each dancer's index above its head."""
         width, height = camera.size
         colors = _dancer_colors(joints.shape[0])
         # items drawn per dancer: its B bones, then the head (in the dancer's centre colour)
@@ -198,6 +199,10 @@ class _Scene:
         self._floor_camera: Camera | None = None
         if title:
             self.fig.text(0.015, 0.975, title, ha="left", va="top", color=_TEXT, fontsize=14 * height / 540)
+        halo = [patheffects.withStroke(linewidth=3.0 * height / 540, foreground=_SKY)]
+        self.numbers = [ax.text(0, 0, str(i), ha="center", va="bottom", color=_TEXT, fontweight="bold", zorder=20,
+                                fontsize=_NUMBER_PT * height / 540, path_effects=halo, visible=False)
+                        for i in range(joints.shape[0] if numbers else 0)]
 
     def _floor_world(self, joints: np.ndarray) -> None:
         """A floor square well beyond the dancers' reach, with a grid every 0.5 m
@@ -280,6 +285,11 @@ class _Scene:
         rgba = np.concatenate((all_rgb, np.ones((len(all_rgb), 1))), axis=1)
         self.bodies.set_items(_segment_affines(all_segs), np.zeros((0, 4)), rgba, all_width)
         self._set_shadows(frame[:, JOINT_INDEX["pelvis"]], cam)
+        if self.numbers:  # just above each skull, whichever way the camera looks
+            above = cam.to_camera(head + 0.6 * (head - neck) + [0.0, HEAD_RADIUS + 0.05, 0.0])
+            for label, (u, v), z in zip(self.numbers, cam.to_pixels(above), above[:, 2]):
+                label.set_position((u, v))
+                label.set_visible(bool(z > NEAR))
         self.canvas.draw()
         return self.canvas.buffer_rgba()
 
@@ -374,6 +384,7 @@ def render_video(
     progress: bool = True,
     overwrite: bool = True,
     on_progress: Callable[[float], None] | None = None,
+    numbers: bool = False,
 ) -> Path:
     """Render a group dance to an mp4 (H.264, yuv420p) with all dancers in one scene.
 
@@ -386,6 +397,7 @@ def render_video(
         width, height: even image size, pixels.
         camera: one of :data:`CAMERA_NAMES` (see the module docstring).
         title: text drawn in the top-left corner.
+        numbers: write each dancer's index (0, 1, ...: the order of ``joints``) above its head.
         progress: show a tqdm bar over frames.
         overwrite: replace an existing ``out_path``.
         on_progress: called with the fraction of frames drawn (0..1) every 15 frames.
@@ -403,7 +415,7 @@ def render_video(
         raise TroupeError(f"unknown camera {camera!r}; choose one of: {', '.join(CAMERA_NAMES)}")
     music = check_music(music_path)
     cameras = camera_path(joints, camera, width, height, fps)
-    scene = _Scene(cameras[0], joints, title)
+    scene = _Scene(cameras[0], joints, title, numbers)
     with atomic_path(out_path, overwrite) as tmp:
         if music is None:
             _encode(scene, joints, cameras, tmp, fps, progress, on_progress)

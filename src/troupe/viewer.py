@@ -31,12 +31,12 @@ from importlib import resources
 from pathlib import Path
 
 import imageio_ffmpeg
-import matplotlib
 import numpy as np
 
 from troupe import render, skeleton
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path, check_output_path
+from troupe.palette import DANCER_COLORS, dancer_rgb, limb_shades
 
 _TEMPLATE = "viewer_template.html"
 _STEP_M = 0.001  # quantisation step of the stored positions, metres
@@ -93,10 +93,8 @@ def _scene(joints: np.ndarray) -> dict:
 
 def _colors() -> list[list[list[int]]]:
     """Per palette entry the RGB (0-255) of right, centre and left limbs (as the renderer shades them)."""
-    out = []
-    for rgb in np.array(matplotlib.colormaps[render.PALETTE].colors)[:, :3]:
-        out.append([np.round(255 * c).astype(int).tolist() for c in (rgb * 0.75, rgb, rgb + (1 - rgb) * 0.3)])
-    return out
+    shades = limb_shades(dancer_rgb(len(DANCER_COLORS)))  # (colours, 3, 3)
+    return np.round(255 * shades).astype(int).tolist()
 
 
 def page_html(joints: np.ndarray, fps: int, audio_url: str | None = None, title: str | None = None) -> str:

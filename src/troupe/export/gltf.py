@@ -8,7 +8,8 @@ Scene (glTF is metres, y up, assets face +z: the same as troupe's world):
 * per dancer one mesh node ``dancerNN`` (at the scene root, no transform, as glTF
   skinning wants) with a skin over those 24 joints and a mesh of one box per bone
   (plus a head block), each box bound rigidly to the bone's parent joint; the
-  dancer's material has its own colour. Vertex data and inverse bind matrices are
+  dancer's material has its own colour (the video's, :mod:`troupe.palette`, as the linear
+  ``baseColorFactor`` glTF wants). Vertex data and inverse bind matrices are
   shared by all dancers;
 * one animation ``dance`` with, per dancer, a LINEAR sampler for the pelvis
   translation and one per joint for its rotation quaternion (x, y, z, w), keyframes
@@ -23,7 +24,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 import pygltflib as gl
 import roma
@@ -33,7 +33,7 @@ from troupe import __version__, skeleton
 from troupe.choreography import Choreography
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
-from troupe.render import PALETTE
+from troupe.palette import dancer_rgb, srgb_to_linear
 
 _BONE_HALF_WIDTH = (0.02, 0.05)  # metres: a box's half width is 15% of its bone's length, clamped to this
 _HEAD_HALF = 0.09  # metres, half the size of the head block
@@ -184,7 +184,7 @@ def build_gltf(chor: Choreography) -> gl.GLTF2:
     anim_view = blob.view(b"".join(
         chor.root_trans[k].astype(np.float32).tobytes() + quats[k].transpose(1, 0, 2).tobytes() for k in range(n)))
 
-    palette = np.array(matplotlib.colormaps[PALETTE].colors)
+    colours = srgb_to_linear(dancer_rgb(n))  # glTF's baseColorFactor is linear light
     nodes, meshes, skins, materials, roots, samplers, channels = [], [], [], [], [], [], []
     for k in range(n):
         first = len(nodes)
@@ -195,7 +195,7 @@ def build_gltf(chor: Choreography) -> gl.GLTF2:
                                  translation=[float(v) for v in translation],
                                  rotation=[float(v) for v in quats[k, 0, j]]))
         materials.append(gl.Material(name=f"dancer{k:0{width}d}", pbrMetallicRoughness=gl.PbrMetallicRoughness(
-            baseColorFactor=[*map(float, palette[k % len(palette)]), 1.0], metallicFactor=0.0,
+            baseColorFactor=[*map(float, colours[k]), 1.0], metallicFactor=0.0,
             roughnessFactor=0.8)))
         meshes.append(gl.Mesh(name=f"dancer{k:0{width}d}", primitives=[
             gl.Primitive(attributes=attributes, indices=indices, material=k)]))
