@@ -3,6 +3,7 @@ requests, and the page itself in headless Chromium (upload a song, watch, downlo
 
 from __future__ import annotations
 
+import contextlib
 import json
 import socket
 import threading
@@ -67,16 +68,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """A live server on loopback with the shipped model: its base URL."""
+@contextlib.contextmanager
+def live(app):
+    """Serve ``app`` on a free loopback port while the block runs: its base URL; then stop it as
+    Ctrl+C does (uvicorn's graceful shutdown, which runs the app's shutdown handlers)."""
     import uvicorn
 
-    from troupe.serve.app import ServeSettings, create_app
-
-    settings = ServeSettings(workers=1, max_waiting=8, max_upload_mb=2, max_dancers=16, max_seconds=30,
-                             default_seconds=3, video_size=(320, 180), root=str(tmp_path_factory.mktemp("serve")))
-    app = create_app(settings)
     port = free_port()
     srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", access_log=False))
     thread = threading.Thread(target=srv.run, daemon=True)
@@ -84,9 +81,23 @@ def server(tmp_path_factory):
     deadline = time.time() + 30
     while not srv.started and time.time() < deadline:
         time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", app
-    srv.should_exit = True
-    thread.join(10)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        srv.should_exit = True
+        thread.join(10)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """A live server on loopback with the shipped model: its base URL."""
+    from troupe.serve.app import ServeSettings, create_app
+
+    settings = ServeSettings(workers=1, max_waiting=8, max_upload_mb=2, max_dancers=16, max_seconds=30,
+                             default_seconds=3, video_size=(320, 180), root=str(tmp_path_factory.mktemp("serve")))
+    app = create_app(settings)
+    with live(app) as base:
+        yield base, app
 
 
 def request(url: str, fields: dict | None = None, files: dict | None = None) -> tuple[int, dict | bytes]:
@@ -165,16 +176,20 @@ def test_api_follows_an_uploaded_keyframes_file(server):
 BAD_REQUESTS = [
     ("no music", {"dancers": 2}, None, 400, "choose a song"),
     ("unknown style", {"builtin": "polka"}, None, 400, "unknown built-in track"),
-    ("too many dancers", {"builtin": "house", "dancers": 17}, None, 400, "between 1 and 16"),
+    ("too many dancers", {"builtin": "house", "dancers": 17}, None, 400,
+     "between 1 and 16 (the server's --max-dancers option)"),
     ("dancers not a number", {"builtin": "house", "dancers": "lots"}, None, 400, "whole number"),
     ("NaN seconds", {"builtin": "house", "duration": "nan"}, None, 400, "between 0 and 30"),
+    ("too many seconds", {"builtin": "house", "duration": "31"}, None, 400,
+     "between 0 and 30 seconds (the server's --max-seconds option)"),
     ("unknown formation", {"builtin": "house", "formation": "../../etc"}, None, 400, "unknown formation"),
     ("temperature too hot", {"builtin": "house", "temperature": "9"}, None, 400, "temperature must be between 0 and 3"),
     ("temperature not a number", {"builtin": "house", "temperature": "warm"}, None, 400, "temperature must be a number"),
     ("unison above one", {"builtin": "house", "unison": "1.5"}, None, 400, "unison must be between 0 and 1"),
     ("not an audio extension", {}, {"music": ("evil.sh", b"rm -rf /")}, 400, "upload a wav"),
     ("path in the file name", {}, {"music": ("../../../../tmp/x.exe", b"MZ")}, 400, "upload a wav"),
-    ("upload over the limit", {}, {"music": ("big.wav", bytes(3 * 2**20))}, 413, "larger than the limit"),
+    ("upload over the limit", {}, {"music": ("big.wav", bytes(3 * 2**20))}, 413,
+     "larger than the limit of 2 MB (the server's --max-upload-mb option)"),
     ("empty upload", {}, {"music": ("empty.wav", b"")}, 400, "empty"),
     ("bad start file", {"builtin": "house", "dancers": 2}, {"start": ("s.json", b"[[0, 0], [NaN, 1]]")}, 400,
      "start"),
@@ -192,6 +207,58 @@ def test_bad_requests_are_refused_with_a_message(server, case):
     assert status == code and text in body["error"], body
     assert sorted(p.name for p in app.state.root.iterdir()) == before  # nothing kept of a refused request
     assert not Path("/tmp/x.exe").exists()
+
+
+def test_a_limit_of_the_server_is_named_by_its_option(tmp_path):
+    """Music over the server's --max-seconds: the job's error names the page's field and the server's
+    option, not the command line's flags (the page user has none)."""
+    from troupe.serve.app import ServeSettings
+    from troupe.serve.pipeline import run_job
+
+    class TooLong:
+        def generate(self, music, **kw):
+            raise TroupeError(f"{music} lasts 6 s, over the limit of 4 s; use part of it with --duration or "
+                              "raise the limit with --max-seconds")
+
+    q = JobQueue(lambda job: run_job(job, TooLong(), ServeSettings(max_seconds=4)), tmp_path)
+    job = q.new_job({"dancers": 2, "seed": 0, "duration": None, "music": "music.wav"})
+    job.info["song"] = "Long Song.wav"
+    q.submit(job)
+    deadline = time.time() + 10
+    while job.finished is None and time.time() < deadline:
+        time.sleep(0.01)
+    q.close()
+    assert job.error == ("Long Song.wav lasts 6 s, over the limit of 4 s; use part of it with Seconds or raise the "
+                         "limit with the server's --max-seconds option")
+
+
+def test_the_page_has_an_icon(server):
+    base, _ = server
+    status, page = request(f"{base}/")
+    assert status == 200 and b'<link rel="icon" href="/favicon.ico" type="image/svg+xml">' in page
+    with urllib.request.urlopen(f"{base}/favicon.ico", timeout=10) as r:
+        assert r.status == 200 and r.headers["Content-Type"] == "image/svg+xml"
+        assert r.read().startswith(b"<svg xmlns=")
+
+
+def test_the_servers_own_folder_goes_when_it_stops_a_given_folder_stays(tmp_path):
+    from troupe.generate import DanceGenerator
+    from troupe.serve.app import ServeSettings, create_app
+
+    gen = DanceGenerator.from_checkpoint()
+    own = create_app(ServeSettings(), gen)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("the user's own file")
+    given = create_app(ServeSettings(root=str(mine)), gen)
+    for app in (own, given):
+        with live(app) as base:
+            _, job = request(f"{base}/api/jobs", {"builtin": "house", "dancers": 1, "duration": 1})
+            assert wait_done(base, job["id"])["state"] == "done"
+            assert (app.state.root / job["id"] / "dance.mp4").is_file()
+    assert own.state.root.name.startswith("troupe-serve-") and not own.state.root.exists()
+    assert (mine / "notes.txt").read_text() == "the user's own file"
+    assert (mine / job["id"] / "dance.mp4").is_file()  # results in a --folder are the user's to keep
 
 
 def test_unknown_jobs_and_files_are_404(server):

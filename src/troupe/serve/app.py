@@ -17,10 +17,12 @@ Routes:
 - ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
   ``viewer`` (the page shown in the frame).
 - ``GET /api/health``: job counts.
+- ``GET /favicon.ico``: the page's icon (:data:`FAVICON_SVG`; the page links it).
 
 Uploads are stored under the server's temporary folder as ``<job id>/music<.ext>``: the
 user's file name only picks the extension from a fixed list and never reaches the file
-system. Size is checked while streaming, before anything is kept.
+system. Size is checked while streaming, before anything is kept. A temporary folder made by the
+server is removed when it stops; a ``--folder`` the user gave is the user's and is left as it is.
 """
 
 from __future__ import annotations
@@ -28,18 +30,20 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from fastapi import FastAPI, Request
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from starlette.datastructures import UploadFile
 
 from troupe.constants import DEFAULT_UNISON, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.serve.jobs import Job, JobQueue, QueueFull
+from troupe.serve.pipeline import server_option
 
 #: Audio the upload accepts (by extension; the content is checked when the job runs).
 AUDIO_SUFFIXES = (".wav", ".mp3", ".ogg", ".flac")
@@ -52,6 +56,12 @@ RESULTS = {
     "viewer": ("viewer.html", "text/html; charset=utf-8"),
 }
 _JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+#: The page's icon: three dancers in the page's accent colour.
+FAVICON_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 32 32"><rect width="32" height="32" rx="7" '
+               'fill="#3b5bdb"/><g fill="#fff"><circle cx="8" cy="10" r="3"/><circle cx="16" cy="7" r="3"/>'
+               '<circle cx="24" cy="10" r="3"/><rect x="6" y="14" width="4" height="12" rx="2"/>'
+               '<rect x="14" y="11" width="4" height="15" rx="2"/><rect x="22" y="14" width="4" height="12" rx="2"/>'
+               '</g></svg>')
 _CHUNK = 1 << 16
 
 
@@ -77,8 +87,9 @@ class BadRequest(Exception):
         self.status = status
 
 
-def _form_number(form, name: str, default, lo, hi, kind: type = float):
-    """The form field ``name`` as ``kind`` (int or float) in [lo, hi]; ``default`` when blank."""
+def _form_number(form, name: str, default, lo, hi, kind: type = float, flag: str | None = None):
+    """The form field ``name`` as ``kind`` (int or float) in [lo, hi]; ``default`` when blank. ``flag``:
+    the ``troupe serve`` option that sets ``hi``, named in the error."""
     raw = str(form.get(name) or "").strip()
     if not raw:
         return default
@@ -87,8 +98,9 @@ def _form_number(form, name: str, default, lo, hi, kind: type = float):
     except ValueError:
         raise BadRequest(f"{name} must be {'a whole number' if kind is int else 'a number'}, got {raw[:20]!r}") from None
     if not (math.isfinite(value) and lo <= value <= hi):
-        raise BadRequest(f"{name} must be between {lo:g} and {hi:g}, got {raw[:20]}" if kind is float
-                         else f"{name} must be between {lo} and {hi}, got {value}")
+        why = f" ({server_option(flag)})" if flag else ""
+        raise BadRequest(f"{name} must be between {lo:g} and {hi:g}{why}, got {raw[:20]}" if kind is float
+                         else f"{name} must be between {lo} and {hi}{why}, got {value}")
     return value
 
 
@@ -101,18 +113,23 @@ def _form_seconds(form, name: str, hi: float) -> float | None:
     except ValueError:
         raise BadRequest(f"{name} must be a number of seconds, got {raw[:20]!r}") from None
     if not (math.isfinite(value) and 0 < value <= hi):
-        raise BadRequest(f"{name} must be between 0 and {hi:g} seconds, got {raw[:20]}")
+        raise BadRequest(f"{name} must be between 0 and {hi:g} seconds ({server_option('--max-seconds')}), "
+                         f"got {raw[:20]}")
     return value
 
 
-async def _store_upload(upload: UploadFile, path: Path, limit_bytes: int, what: str) -> None:
-    """Stream ``upload`` to ``path``; BadRequest (413) as soon as it passes ``limit_bytes``."""
+async def _store_upload(upload: UploadFile, path: Path, limit_bytes: int, what: str,
+                        flag: str | None = None) -> None:
+    """Stream ``upload`` to ``path``; BadRequest (413) as soon as it passes ``limit_bytes`` (set by the
+    ``troupe serve`` option ``flag``, if any)."""
+    limit_note = f" ({server_option(flag)})" if flag else ""
     size = 0
     with open(path, "wb") as fh:
         while chunk := await upload.read(_CHUNK):
             size += len(chunk)
             if size > limit_bytes:
-                raise BadRequest(f"the {what} is larger than the limit of {limit_bytes / 2**20:g} MB", 413)
+                raise BadRequest(f"the {what} is larger than the limit of {limit_bytes / 2**20:g} MB{limit_note}",
+                                 413)
             fh.write(chunk)
     if size == 0:
         raise BadRequest(f"the {what} is empty")
@@ -146,7 +163,14 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
                     max_waiting=settings.max_waiting, keep_seconds=settings.keep_minutes * 60)
     app = FastAPI(title="troupe", docs_url=None, redoc_url=None, openapi_url=None)
     app.state.jobs, app.state.settings, app.state.root = jobs, settings, root
-    app.router.add_event_handler("shutdown", jobs.close)
+
+    def shutdown() -> None:
+        """Stop the workers; remove the temporary folder the server made (never a --folder the user gave)."""
+        jobs.close()
+        if not settings.root:
+            shutil.rmtree(root, ignore_errors=True)
+
+    app.router.add_event_handler("shutdown", shutdown)
     page = resources.files("troupe.serve").joinpath("page.html").read_text(encoding="utf-8")
     config = {"max_dancers": settings.max_dancers, "max_seconds": settings.max_seconds,
               "default_seconds": settings.default_seconds, "max_upload_mb": settings.max_upload_mb,
@@ -163,6 +187,10 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
     @app.get("/api/config")
     def get_config() -> dict:
         return config
+
+    @app.get("/favicon.ico")
+    def favicon() -> Response:
+        return Response(FAVICON_SVG, media_type="image/svg+xml", headers={"Cache-Control": "max-age=86400"})
 
     @app.get("/api/health")
     def health() -> dict:
@@ -187,7 +215,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
             formation = str(form.get("formation") or "").strip() or None
             if formation is not None and formation not in FORMATIONS:
                 raise BadRequest(f"unknown formation {formation[:20]!r}; choose from {', '.join(FORMATIONS)}")
-            params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int),
+            params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int, "--max-dancers"),
                       "seed": _form_number(form, "seed", 0, 0, 2**31 - 1, int),
                       "temperature": _form_number(form, "temperature", 1.0, 0.0, MAX_TEMPERATURE),
                       "unison": _form_number(form, "unison", DEFAULT_UNISON, 0.0, 1.0),
@@ -201,7 +229,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
                                      f"not {suffix[:10] or 'a file without extension'}")
                 job.params["music"] = f"music{suffix}"
                 job.info["song"] = Path(str(music.filename)).name[:80]
-                await _store_upload(music, job.folder / job.params["music"], limit, "song")
+                await _store_upload(music, job.folder / job.params["music"], limit, "song", "--max-upload-mb")
             pos = await _json_upload(form.get("start"), job, "start.json", "start-positions file",
                                      lambda path: load_start_file(path, params["dancers"]))
             if pos is not None:

@@ -33,8 +33,9 @@ def cmd_serve(args: argparse.Namespace) -> None:
     app = create_app(settings)
     if not loopback:
         print(f"warning: serving on {args.host}, reachable from other machines; there is no login")
+    kept = "kept when it stops" if args.folder else "removed when it stops"
     print(f"troupe serve: open http://{args.host}:{args.port}/ (model {args.checkpoint or 'shipped'}; "
-          f"jobs in {app.state.root}; Ctrl+C stops)", flush=True)
+          f"jobs in {app.state.root}, {kept}; Ctrl+C stops)", flush=True)
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning", access_log=False)
 
 
@@ -54,5 +55,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="delete a job's files this long after it ends (default 60)")
     p.add_argument("--max-dancers", type=positive_int, default=64, help="most dancers per job (default 64)")
     p.add_argument("--max-seconds", type=positive_float, default=120.0, help="most seconds of music (default 120)")
-    p.add_argument("--folder", help="folder for uploads and results (default: a new temporary folder)")
+    p.add_argument("--folder", help="folder for uploads and results, left as it is when the server stops "
+                                    "(default: a new temporary folder, removed when it stops)")
     p.set_defaults(func=cmd_serve)

@@ -16,6 +16,11 @@ from troupe.serve.jobs import Job
 _GENERATE, _RENDER = 0.45, 0.40
 
 
+def server_option(flag: str) -> str:
+    """How the page names a limit that only whoever runs the server can change: its ``troupe serve`` option."""
+    return f"the server's {flag} option"
+
+
 def run_job(job: Job, gen, settings) -> None:
     """Run ``job`` with DanceGenerator ``gen`` under ``settings`` (a ServeSettings)."""
     from troupe.data import music_synth
@@ -43,10 +48,11 @@ def run_job(job: Job, gen, settings) -> None:
                              max_dancers=settings.max_dancers,
                              max_seconds=settings.max_seconds,
                              on_progress=lambda f: job.update("generating the dance", 0.03 + (_GENERATE - 0.03) * f))
-    except TroupeError as exc:  # name the user's file, not the server's copy; the page has no flags
-        text = str(exc).replace(str(music), job.info.get("song", "the song"))
-        raise TroupeError(text.replace("--duration", "Seconds").replace("--max-seconds", "the server's limit")) \
-            from None
+    except TroupeError as exc:  # name the user's file, not the server's copy; the page's fields, not flags
+        text = str(exc).replace(str(music), job.info.get("song", "the song")).replace("--duration", "Seconds")
+        for flag in ("--max-seconds", "--max-dancers"):  # limits only the server's owner can raise
+            text = text.replace(flag, server_option(flag))
+        raise TroupeError(text) from None
     job.info.update(dancers=dance.num_dancers, seconds=round(dance.duration_s, 2))
     dance.save(folder / "dance.npz")
     job.files["npz"] = "dance.npz"
