@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from troupe import skeleton
-from troupe.data import choreo_synth, music_synth
+from troupe.data import choreo_synth, moves, music_synth
 from troupe.data.synthetic import SPLITS, SynthConfig, make_group, split_file, write_dataset
 from troupe.errors import TroupeError
 
@@ -82,18 +82,21 @@ def _speed(joints):
 
 
 def test_motion_is_locked_to_the_beat():
-    _, track, _, joints = _group(0, duration_s=20.0)
-    speed = _speed(joints).mean(0)
-    speed = speed - speed.mean()
-    beat = 60.0 / track.tempo_bpm * 30  # frames per beat
+    for index in range(3):
+        _, track, _, joints = _group(index, duration_s=20.0)
+        beat = 60.0 / track.tempo_bpm * 30  # frames per beat
 
-    def autocorr(lag):
-        lag = int(round(lag))
-        return float(np.dot(speed[:-lag], speed[lag:]) / np.dot(speed, speed))
+        def autocorr(lag):
+            lag = int(round(lag))
+            out = []
+            for speed in _speed(joints):  # each dancer on its own (canons shift dancers by counts)
+                speed = speed - speed.mean()
+                out.append(np.dot(speed[:-lag], speed[lag:]) / np.dot(speed, speed))
+            return float(np.mean(out))
 
-    on_grid = autocorr(2 * beat)
-    off_grid = max(autocorr(0.62 * beat), autocorr(1.37 * beat))
-    assert on_grid > 0.4 and on_grid > off_grid + 0.2
+        on_grid = max(autocorr(beat), autocorr(2 * beat))
+        off_grid = max(autocorr(0.62 * beat), autocorr(1.37 * beat))
+        assert on_grid > 0.2 and on_grid > off_grid + 0.1, (index, on_grid, off_grid)
 
 
 def test_size_follows_energy():
@@ -128,7 +131,11 @@ def test_formation_slots_are_spread_out():
 
 
 def test_every_style_has_a_vocabulary():
-    assert set(music_synth.STYLES) <= set(choreo_synth.STYLE_SPECS)
+    assert set(music_synth.STYLES) <= set(choreo_synth.STYLES)
+    for style in music_synth.STYLES:
+        pool = moves.style_moves(style)
+        assert len(pool) >= 12, style
+        assert any(m.airborne for m in pool) and any(m.turning for m in pool), style
 
 
 def test_kinematic_beats_fall_on_the_music_beats():

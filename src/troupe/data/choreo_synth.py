@@ -1,138 +1,63 @@
-"""Synthetic group choreography locked to a synthetic track's beats.
+"""The synthetic choreographer: group dances made of named moves, on the music's phrases.
 
-The stand-in for real group-dance data has the structure PDVAE must learn:
+The stand-in for real group-dance data. A group of dancers gets, for a
+:class:`troupe.data.music_synth.Track`:
 
-* every style has its own vocabulary of periodic moves (arms, torso, legs, head,
-  steps) whose cycles last half a beat, one beat or two beats, so the motion's
-  phase is locked to the music's;
-* move size follows the music's section energy; a new section picks new moves;
-* the dancers of a group share the choreography with individual variation
-  (size, small timing offsets, mirroring, canon);
-* root paths follow formations (line, circle, grid, wedge) that change at
-  section boundaries along collision-free paths;
-* feet stay on the floor (the pelvis height is solved from the lowest foot joint)
-  except in jumps.
+* **moves** from the step vocabulary of :mod:`troupe.data.moves`, picked by the
+  track's style and each section's energy, scaled (step length, bounce, arm height)
+  and mirrored so that no two groups look alike;
+* **musical structure**: moves start on the downbeats of 8-count phrases that follow
+  the track's bars and sections; steps, claps and hits land on beats (the beat clock is
+  the track's own beat times, so tempo comes from the music); a new section brings a
+  new move and often a new formation;
+* **group devices**, one per section: unison, mirror (the two halves of the group
+  left-right mirrored), canon (a ripple, each dancer a count after the last), call and
+  response (the halves of the group in turn) and a soloist in front;
+* **formation changes** walked on the beat (steps of at most :data:`MAX_STRIDE`), the
+  dancers facing where they go, on straight synchronous paths of an optimal
+  assignment, so they never collide (:data:`SLOT_DISTANCE`).
 
-Joint rotation axes follow SMPL's rest pose (T-pose facing +z, y up, the left
-side on +x): hip flexion is a negative x rotation, knee flexion positive x,
-raising the left arm a positive z rotation of the left shoulder.
-Dimension legend: ``n`` dancers, ``t`` frames, ``j`` joints (24).
+Each dancer is then *realised*: the feet are planted where the moves put them, the
+pelvis follows the weight between them (and flies ballistic arcs in jumps), and the legs
+are solved by analytic IK (:mod:`troupe.data.leg_ik`), so a planted foot never slides
+and never goes below the floor; torso, head and arms are layered on top. Every frame is
+labelled with the move it belongs to (:data:`troupe.data.moves.MOVE_NAMES`).
+
+Joint rotation axes follow SMPL's rest pose (T-pose facing +z, y up, the left side
+on +x). Dimension legend: ``n`` dancers, ``t`` frames, ``j`` joints (24).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-import torch
+from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial.transform import Rotation
 
 from troupe import skeleton
 from troupe.constants import FPS
+from troupe.data import leg_ik
+from troupe.data import moves as mv
 
 J = skeleton.JOINT_INDEX
 FORMATIONS: tuple[str, ...] = ("line", "circle", "grid", "wedge")
+STYLES: tuple[str, ...] = ("house", "hiphop", "latin", "ballad", "rock")
 
 #: Minimum distance between two dancers' formation slots (m). With straight-line
 #: transitions under an optimal (sum of squared distances) assignment, dancers stay
 #: at least slot_distance / (2 sqrt 2) apart (Turpin et al., CAPT), i.e. > 0.5 m.
 SLOT_DISTANCE = 1.5
-STEP_SIZE = 0.12  # lateral step amplitude (m); keeps dancers > 1.2 m apart
-
-
-@dataclass(frozen=True)
-class Component:
-    """One periodic joint motion: ``amp * cos(2 pi (phase / cycle - offset))`` about ``axis``.
-
-    The cosine puts the motion's extremes, where joints slow down (the kinematic beats),
-    on beats and half beats, as a dancer hits the beat.
-
-    ``amp`` is in degrees at full energy; ``cycle`` in beats; ``offset`` in cycles.
-    ``side`` = +1 / -1 applies the component to the left / right joint of a pair with
-    its mirror sign, 0 to one joint as given.
-    """
-
-    joint: str
-    axis: int
-    amp: float
-    cycle: float
-    offset: float = 0.0
-    rectify: bool = False  # |sin|: one push per half cycle (bounces, pumps)
-
-
-def _pair(side_joint: str, axis: int, amp: float, cycle: float, offset: float = 0.0,
-          antiphase: bool = False, rectify: bool = False) -> tuple[Component, ...]:
-    """Both sides of a limb: the right copy mirrors the motion (y and z axes flip sign)."""
-    sign = -1.0 if axis in (1, 2) else 1.0
-    return (
-        Component("l_" + side_joint, axis, amp, cycle, offset, rectify),
-        Component("r_" + side_joint, axis, sign * amp, cycle, offset + (0.5 if antiphase else 0.0), rectify),
-    )
-
-
-# Move vocabulary by body part. Each entry is one move: a tuple of components.
-ARM_MOVES: dict[str, tuple[Component, ...]] = {
-    "pump": _pair("shoulder", 2, 35, 1, rectify=True) + _pair("elbow", 1, -50, 1, rectify=True),
-    "swing": _pair("shoulder", 0, 40, 2, antiphase=True) + _pair("elbow", 1, -30, 2),
-    "wave": _pair("shoulder", 2, 55, 2) + _pair("elbow", 1, -40, 2, offset=0.25),
-    "punch": _pair("shoulder", 1, -45, 1, antiphase=True) + _pair("elbow", 1, -70, 1, antiphase=True, offset=0.5),
-    "clap": _pair("shoulder", 1, -60, 1, rectify=True) + _pair("elbow", 1, -40, 1, rectify=True),
-    "raise": _pair("shoulder", 2, 80, 2, rectify=True),
-}
-TORSO_MOVES: dict[str, tuple[Component, ...]] = {
-    "groove": (Component("spine1", 0, 8, 1, rectify=True), Component("spine2", 0, 6, 1, rectify=True)),
-    "twist": (Component("spine1", 1, 12, 2), Component("spine3", 1, 10, 2)),
-    "sway": (Component("spine1", 2, 8, 2), Component("spine3", 2, 8, 2), Component("pelvis", 2, 6, 2, 0.5)),
-    "roll": (Component("spine2", 0, 8, 2), Component("spine2", 2, 8, 2, 0.25)),
-}
-LEG_MOVES: dict[str, tuple[Component, ...]] = {
-    "bounce": _pair("hip", 0, -18, 1, rectify=True) + _pair("knee", 0, 36, 1, rectify=True)
-    + _pair("ankle", 0, -18, 1, rectify=True),
-    "halfbounce": _pair("hip", 0, -22, 0.5, rectify=True) + _pair("knee", 0, 44, 0.5, rectify=True)
-    + _pair("ankle", 0, -22, 0.5, rectify=True),
-    "kick": _pair("hip", 0, -35, 2, antiphase=True, rectify=True) + _pair("knee", 0, 25, 2, antiphase=True),
-    "sidestep": _pair("hip", 2, 12, 2, antiphase=True, rectify=True) + _pair("knee", 0, 20, 1, rectify=True),
-    "hipsway": _pair("hip", 2, 6, 2) + _pair("knee", 0, 25, 2, antiphase=True, rectify=True),
-}
-HEAD_MOVES: dict[str, tuple[Component, ...]] = {
-    "nod": (Component("neck", 0, 12, 1, rectify=True), Component("head", 0, 8, 1, rectify=True)),
-    "turn": (Component("neck", 1, 20, 2),),
-    "tilt": (Component("head", 2, 12, 2),),
-    "still": (),
-}
-
-
-@dataclass(frozen=True)
-class StyleSpec:
-    """A style's vocabulary: allowed moves per body part, overall size and base arm height."""
-
-    arms: tuple[str, ...]
-    torso: tuple[str, ...]
-    legs: tuple[str, ...]
-    head: tuple[str, ...]
-    size: float
-    arm_base: float  # shoulder z-rotation of the resting arm, degrees below horizontal
-    step: float  # lateral step size as a fraction of STEP_SIZE
-    jumps: bool
-
-
-STYLE_SPECS: dict[str, StyleSpec] = {
-    "house": StyleSpec(("pump", "raise", "swing"), ("groove", "roll"), ("bounce", "halfbounce", "sidestep"),
-                       ("nod", "still"), 1.0, 65, 1.0, True),
-    "hiphop": StyleSpec(("punch", "swing", "pump"), ("groove", "twist"), ("bounce", "kick"),
-                        ("nod", "turn"), 1.15, 60, 0.6, True),
-    "latin": StyleSpec(("wave", "raise", "swing"), ("sway", "twist"), ("hipsway", "sidestep"),
-                       ("tilt", "turn"), 0.9, 50, 1.0, False),
-    "ballad": StyleSpec(("wave", "raise"), ("sway", "roll"), ("hipsway", "sidestep"),
-                        ("tilt", "still"), 0.75, 70, 0.5, False),
-    "rock": StyleSpec(("punch", "clap", "pump"), ("groove",), ("bounce", "kick"),
-                      ("nod",), 1.1, 70, 0.4, True),
-}
-
-
-def style_spec(style: str) -> StyleSpec:
-    """The vocabulary of ``style``; styles unknown here fall back to house's."""
-    return STYLE_SPECS.get(style, STYLE_SPECS["house"])
+#: Longest distance (m) a foot travels in one walking step of a formation change.
+MAX_STRIDE = 0.8
+#: Shortest flight (s) of a jump or hop: at least this long with no foot on the floor.
+MIN_FLIGHT_S = 0.3
+GRAVITY = 9.81  # m/s^2
+#: How far (m) the pelvis sits behind the toes, in the body's frame.
+PELVIS_BEHIND_TOES = 0.075
+#: The group devices a section can use.
+DEVICES: tuple[str, ...] = ("unison", "mirror", "canon", "call_response", "soloist")
 
 
 def formation_slots(name: str, n: int, spacing: float = SLOT_DISTANCE) -> np.ndarray:
@@ -157,148 +82,682 @@ def formation_slots(name: str, n: int, spacing: float = SLOT_DISTANCE) -> np.nda
     return pts - pts.mean(0, keepdims=True)
 
 
+# ----------------------------------------------------------------------------- the beat clock
+@dataclass(frozen=True)
+class BeatClock:
+    """Counts (beats from the first beat) <-> seconds, through the track's beat times,
+    extended at the ends at the track's tempo."""
+
+    beat_times: np.ndarray
+    tempo_bpm: float
+
+    def time(self, count: np.ndarray | float) -> np.ndarray:
+        """Seconds at ``count`` (any shape)."""
+        c = np.asarray(count, dtype=np.float64)
+        b = self.beat_times
+        period = 60.0 / self.tempo_bpm
+        if len(b) < 2:
+            return (b[0] if len(b) else 0.0) + c * period
+        inside = np.interp(c, np.arange(len(b)), b)
+        return np.where(c < 0, b[0] + c * period, np.where(c > len(b) - 1, b[-1] + (c - len(b) + 1) * period, inside))
+
+    def count(self, seconds: np.ndarray | float) -> np.ndarray:
+        """Counts at ``seconds`` (any shape)."""
+        s = np.asarray(seconds, dtype=np.float64)
+        b = self.beat_times
+        period = 60.0 / self.tempo_bpm
+        if len(b) < 2:
+            return (s - (b[0] if len(b) else 0.0)) / period
+        inside = np.interp(s, b, np.arange(len(b)))
+        return np.where(s < b[0], (s - b[0]) / period, np.where(s > b[-1], len(b) - 1 + (s - b[-1]) / period, inside))
+
+
+# ----------------------------------------------------------------------------- planning
+@dataclass(frozen=True)
+class Placement:
+    """A move danced by one dancer from global count ``start``.
+
+    ``mirror`` dances it on the other side; ``scale`` stretches its steps; ``amp`` its
+    bounce, torso and head; ``arm_lift`` raises its arms (degrees); ``end`` (x, z) is where
+    it leaves the dancer, in its own frame (only walks travel)."""
+
+    start: float
+    move: mv.Move
+    mirror: bool = False
+    scale: float = 1.0
+    amp: float = 1.0
+    arm_lift: float = 0.0
+    end: tuple[float, float] = (0.0, 0.0)
+
+
+def groove(counts: float) -> mv.Move:
+    """The groove in place for ``counts`` counts: a dancer waiting in time."""
+    k = max(int(round(counts)), 1)
+    base = mv.GROOVE_MOVE
+    nods = tuple((c / 2, (8.0 if c % 2 == 0 else 0.0, 0.0, 0.0)) for c in range(2 * k + 1))
+    left = tuple(mv.Plant(c, mv.STANCE_X, 0.0) for c in range(1, k + 1, 2))
+    right = tuple(mv.Plant(c, -mv.STANCE_X, 0.0) for c in range(2, k + 1, 2))
+    return replace(base, counts=k, left=left, right=right, bounce=mv.beat_bounce(k, 0.05, 0.01), head=nods,
+                   arms=mv.alternate(k, ("relaxed", "bent"), ("bent", "relaxed")))
+
+
+def _rotate(yaw_deg: float, x: np.ndarray | float, z: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, z) turned by ``yaw_deg`` about y (positive turns +z toward +x)."""
+    a = np.deg2rad(yaw_deg)
+    return np.cos(a) * x + np.sin(a) * z, -np.sin(a) * x + np.cos(a) * z
+
+
+def walk(target: np.ndarray, heading: float, counts: int) -> tuple[mv.Move, tuple[float, float]]:
+    """A walk on the beat to ``target`` (x, z) of the dancer's frame, ending facing the front.
+
+    Steps on every count, at most :data:`MAX_STRIDE` per foot; the dancer faces the way it
+    walks when that is not behind it, and turns back to the nearest front (a heading that
+    is a multiple of 360 degrees from ``heading``'s front) on the last two counts.
+    Returns the move and its ``end``.
+    """
+    tx, tz = float(target[0]), float(target[1])
+    dist = float(np.hypot(tx, tz))
+    travel = counts - 2
+    final = -heading + 360.0 * round(heading / 360.0)  # the turn that faces the front again
+    ahead = np.rad2deg(np.arctan2(tx, tz)) if dist > 1e-6 else 0.0
+    face = ahead if dist > 0.6 and abs(ahead) <= 120.0 else 0.0
+    left, right = [], []
+    for j in range(1, travel + 1):
+        cx, cz = tx * j / travel, tz * j / travel
+        side = mv.STANCE_X if j % 2 == 1 else -mv.STANCE_X
+        ox, oz = _rotate(face, side, 0.0)
+        (left if j % 2 == 1 else right).append(mv.Plant(j, cx + ox, cz + oz, yaw=face))
+    for j, side, feet in ((counts - 1, mv.STANCE_X, left), (counts, -mv.STANCE_X, right)):
+        ox, oz = _rotate(final, side, 0.0)
+        feet.append(mv.Plant(j, tx + ox, tz + oz, yaw=final))
+    yaw = ((0, 0.0), (1, face), (travel, face), (counts, final))
+    move = mv.Move(mv.WALK, STYLES, counts, "a formation change walked on the beat", 1,
+                   left=tuple(left), right=tuple(right), turn=final, yaw=yaw,
+                   bounce=mv.beat_bounce(counts, 0.03, 0.0), lift=0.07,
+                   arms=mv.alternate(counts, ("swing_back", "swing_fwd"), ("swing_fwd", "swing_back")),
+                   scalable=False)
+    return move, (tx, tz)
+
+
+@dataclass
+class GroupPlan:
+    """Every dancer's placements, the formation names per section and the slots per dancer."""
+
+    placements: list[list[Placement]]
+    formations: list[str]
+    devices: list[str]
+
+
+def _section_counts(track, clock: BeatClock) -> list[tuple[int, int, float]]:
+    """(first count, count length, energy) of each section, on whole counts."""
+    out = []
+    for s in track.sections:
+        c0 = int(round(float(clock.count(s.start_s))))
+        c1 = int(round(float(clock.count(s.end_s))))
+        if c1 > c0:
+            out.append((c0, c1 - c0, float(s.energy)))
+    return out
+
+
+def _pick(rng: np.random.Generator, pool: list[mv.Move], level: int, used: dict[str, float], last: str) -> mv.Move:
+    """A move for a section of energy ``level`` (0-2): near its energy, to the group's taste
+    (``used["taste:<name>"]``), rarely the last one, seldom one the group already danced; big
+    sections favour jumps and turns."""
+    def weight(m: mv.Move) -> float:
+        w = np.exp(-0.9 * abs(m.energy - level)) * used.get("taste:" + m.name, 1.0) * 0.35 ** used.get(m.name, 0) * (0.05 if m.name == last else 1.0)
+        turned = any(mv.BY_NAME[name].turning for name in used if name in mv.BY_NAME and used[name] >= 1)
+        return w * (3.0 if level == 2 and m.airborne else 2.0 if level == 2 and m.turning else 1.0) * (3.0 if m.turning and not turned else 1.0)
+    weights = np.array([weight(m) for m in pool])
+    return pool[int(rng.choice(len(pool), p=weights / weights.sum()))]
+
+
+def plan_group(track, num_dancers: int, rng: np.random.Generator) -> GroupPlan:
+    """Choose the group's moves, devices and formations for ``track`` (see the module docstring)."""
+    clock = BeatClock(np.asarray(track.beat_times, dtype=np.float64), float(track.tempo_bpm))
+    pool = list(mv.style_moves(track.style))
+    n = num_dancers
+    placements: list[list[Placement]] = [[] for _ in range(n)]
+    formation = str(rng.choice(FORMATIONS))
+    slots = formation_slots(formation, n)
+    formations, devices = [formation], []
+    heading = 0.0  # the group's heading, degrees
+    # the choreographer's taste: how much this group likes each move
+    used: dict[str, float] = {"taste:" + m.name: float(rng.lognormal(0.0, 0.8)) for m in mv.MOVES}
+    last = ""
+    dancer_amp = rng.uniform(0.85, 1.15, n)
+    group_scale = rng.uniform(0.85, 1.15)
+    sections = _section_counts(track, clock)
+    for k, (c0, length, energy) in enumerate(sections):
+        level = 0 if energy < 0.35 else (1 if energy < 0.7 else 2)
+        amp = (0.55 + 0.6 * energy) * dancer_amp
+        arm_lift = rng.normal(0.0, 8.0) + 12.0 * (energy - 0.5)
+        cursor = c0
+        end = c0 + length
+        # a formation change walked at the start of the section
+        if k > 0 and length >= 8 and n > 1 and rng.random() < 0.4:
+            name = str(rng.choice([f for f in FORMATIONS if f != formation]))
+            target = formation_slots(name, n)
+            cost = ((slots[:, None, :] - target[None, :, :]) ** 2).sum(-1)
+            _, cols = linear_sum_assignment(cost)
+            target = target[cols]
+            far = float(np.linalg.norm(target - slots, axis=1).max())
+            # a foot's stride is twice the pelvis's step, plus the stance width when the dancer turns
+            reach = lambda c: (MAX_STRIDE - 2 * mv.STANCE_X) * (c - 2) / 2  # noqa: E731
+            counts = 8 if far <= reach(8) else 16
+            if far <= reach(counts) and counts <= length:
+                for i in range(n):
+                    local = np.array(_rotate(-heading, *(target[i] - slots[i])))
+                    move, shift = walk(local, heading, counts)
+                    placements[i].append(Placement(cursor, move, end=shift))
+                heading = 360.0 * round(heading / 360.0)
+                slots, formation = target, name
+                formations.append(name)
+                cursor += counts
+        if len(formations) < k + 1:
+            formations.append(formation)
+        device = _device(rng, n, formation)
+        devices.append(device)
+        order = np.argsort(slots[:, 0] + 1e-3 * slots[:, 1])  # left to right, as the audience sees them
+        rank = np.empty(n, dtype=int)
+        rank[order] = np.arange(n)
+        mirrored_half = slots[:, 0] > np.median(slots[:, 0]) + 1e-6
+        front = int(np.argmax(slots[:, 1] - 1e-3 * np.abs(slots[:, 0])))
+        while cursor < end:
+            room = end - cursor
+            span = 8 if room >= 8 else room
+            if span < 4:
+                for i in range(n):
+                    placements[i].append(Placement(cursor, groove(span), amp=amp[i]))
+                cursor += span
+                continue
+            facing_back = abs(((heading + 180.0) % 360.0) - 180.0) > 90.0
+            choices = [m for m in pool if m.counts <= span]
+            if device in ("mirror", "canon", "call_response", "soloist"):
+                choices = [m for m in choices if m.travel <= 0.45 and m.counts == 4
+                           and (device != "soloist" or m.turn % 360 == 0)] or [mv.BY_NAME["step_touch"]]
+            if facing_back:
+                turning = [m for m in choices if m.turn % 360 == 180]
+                choices = turning or choices
+            move = _pick(rng, choices, level, used, last)
+            used[move.name] = used.get(move.name, 0) + 1
+            last = move.name
+            scale = float(np.clip(group_scale * rng.uniform(0.9, 1.1), 0.8, 1.25))
+            lift = arm_lift + rng.normal(0.0, 4.0, n)
+
+            def put(i: int, start: float, m: mv.Move, mirror: bool = False) -> None:
+                placements[i].append(Placement(start, m, mirror, scale * rng.uniform(0.95, 1.05), float(amp[i]),
+                                               float(lift[i])))
+
+            turn = move.turn
+            if device in ("unison", "mirror"):
+                twice = span >= 2 * move.counts
+                second, other_side = move, True
+                if twice and rng.random() < 0.85:  # a second move instead of the other side
+                    later = [m for m in choices if m.counts == move.counts and m.name != move.name]
+                    if later:
+                        second, other_side = _pick(rng, later, level, used, last), False
+                        used[second.name] = used.get(second.name, 0) + 1
+                        last = second.name
+                for i in range(n):
+                    flip = device == "mirror" and bool(mirrored_half[i])
+                    put(i, cursor, move, flip)
+                    if twice:
+                        put(i, cursor + move.counts, second, flip != other_side)
+                if twice:
+                    turn += -second.turn if other_side else second.turn
+                taken = 2 * move.counts if twice else move.counts
+            elif device == "canon":
+                for i in range(n):
+                    delay = int(rank[i] % 4) if span >= 8 else 0
+                    if delay:
+                        placements[i].append(Placement(cursor, groove(delay), amp=amp[i]))
+                    put(i, cursor + delay, move)
+                    if span - delay - 4 > 0:
+                        placements[i].append(Placement(cursor + delay + 4, groove(span - delay - 4), amp=amp[i]))
+                taken = span
+            elif device == "call_response":
+                first = rank < (n + 1) // 2
+                answers = [m for m in choices if m.name != move.name and (m.turn - move.turn) % 360 == 0]
+                answer = move
+                if answers and span >= 8:
+                    answer = _pick(rng, answers, level, used, last)
+                    used[answer.name] = used.get(answer.name, 0) + 1
+                for i in range(n):
+                    if first[i] or span < 8:
+                        put(i, cursor, move)
+                        if span >= 8:
+                            placements[i].append(Placement(cursor + 4, groove(4), amp=amp[i]))
+                    else:
+                        placements[i].append(Placement(cursor, groove(4), amp=amp[i]))
+                        put(i, cursor + 4, answer, mirror=answer is move)
+                taken = 8 if span >= 8 else 4
+            else:  # soloist
+                big = [m for m in pool if m.counts == 4 and m.turn % 360 == 0 and m.energy == 2] or [move]
+                solo = big[int(rng.integers(len(big)))]
+                for i in range(n):
+                    if i == front:
+                        put(i, cursor, solo)
+                        if span >= 8:
+                            put(i, cursor + 4, solo, mirror=True)
+                    else:
+                        placements[i].append(Placement(cursor, groove(min(span, 8)), amp=amp[i]))
+                taken = 8 if span >= 8 else 4
+            heading += turn if device != "soloist" else 0.0
+            cursor += taken
+    return GroupPlan(placements, formations, devices)
+
+
+def _device(rng: np.random.Generator, n: int, formation: str) -> str:
+    if n == 1:
+        return "unison"
+    p = {"unison": 0.34, "mirror": 0.16, "canon": 0.2, "call_response": 0.15,
+         "soloist": 0.15 if formation != "line" else 0.0}
+    names = list(p)
+    w = np.array([p[k] for k in names])
+    return names[int(rng.choice(len(names), p=w / w.sum()))]
+
+
+# ----------------------------------------------------------------------------- a dancer's score
+@dataclass
+class _FootPlant:
+    on: float  # seconds
+    off: float | None
+    x: float
+    z: float
+    yaw: float  # degrees, world
+    pivot: bool
+    heel: float
+    heel_from: float
+    weight: bool
+    swing: float  # seconds of the swing that brings the foot here
+    lift: float
+
+
+@dataclass
+class _Score:
+    """One dancer's timelines, in world coordinates and seconds."""
+
+    feet: dict[str, list[_FootPlant]] = field(default_factory=lambda: {"l": [], "r": []})
+    vias: dict[str, list[tuple[float, float, float, float, float]]] = field(default_factory=lambda: {"l": [], "r": []})
+    jumps: list[tuple[float, float]] = field(default_factory=list)
+    keys: dict[str, list[tuple[float, np.ndarray]]] = field(default_factory=dict)
+    weight: list[tuple[float, float, list[tuple[float, float]]]] = field(default_factory=list)
+    labels: list[tuple[float, float, int]] = field(default_factory=list)
+
+    def key(self, channel: str, t: float, value) -> None:
+        self.keys.setdefault(channel, []).append((t, np.atleast_1d(np.asarray(value, dtype=np.float64))))
+
+
+def _score(placements: list[Placement], clock: BeatClock, origin: np.ndarray, lag: float) -> _Score:
+    """Lay one dancer's placements out on the timeline, starting at ``origin`` (x, z) facing +z."""
+    sc = _Score()
+    o = np.asarray(origin, dtype=np.float64).copy()
+    heading = 0.0
+    for foot, sx in (("l", mv.STANCE_X), ("r", -mv.STANCE_X)):
+        sc.feet[foot].append(_FootPlant(-1e9, None, o[0] + sx, o[1], 0.0, False, 0.0, -1e9, True, 0.0, 0.0))
+    for pl in placements:
+        m = pl.move
+        t_of = lambda c: float(clock.time(pl.start + c)) + lag  # noqa: E731
+        t0, t1 = t_of(0.0), t_of(m.counts)
+        sc.labels.append((t0, t1, mv.MOVE_INDEX[m.name]))
+        sgn = -1.0 if pl.mirror else 1.0
+        takeoffs = {}
+        for a, b in m.jumps:
+            land = t_of(b)
+            take = min(t_of(a), land - MIN_FLIGHT_S)
+            takeoffs[a] = take
+            sc.jumps.append((take, land))
+
+        def world(foot: str, x: float, z: float) -> tuple[float, float]:
+            if m.scalable and pl.scale != 1.0:
+                sx = mv.STANCE_X if foot == "l" else -mv.STANCE_X
+                x, z = sx + pl.scale * (x - sx), pl.scale * z
+            wx, wz = _rotate(heading, x, z)
+            return o[0] + wx, o[1] + wz
+
+        for src, foot in ((m.left, "l"), (m.right, "r")):
+            dst = ("r" if foot == "l" else "l") if pl.mirror else foot
+            for p in src:
+                x = sgn * p.x
+                off = None if p.off is None else (takeoffs.get(p.off, t_of(p.off)))
+                if p.on == 0:
+                    last = sc.feet[dst][-1]
+                    last.off, last.pivot, last.heel, last.heel_from = off, p.pivot, p.heel, t0
+                    continue
+                wx, wz = world(dst, x, p.z)
+                sc.feet[dst].append(_FootPlant(t_of(p.on), off, wx, wz, heading + sgn * p.yaw, p.pivot, p.heel,
+                                               t_of(p.on), p.weight, t_of(p.on) - t_of(p.on - (p.swing or m.swing)),
+                                               p.lift if p.lift is not None else m.lift))
+        for src, foot in ((m.vias_left, "l"), (m.vias_right, "r")):
+            dst = ("r" if foot == "l" else "l") if pl.mirror else foot
+            for v in src:
+                sc.vias[dst].append((t_of(v.at), sgn * v.x, v.y, v.z, v.pitch))
+        for c, deg in m.yaw or ((0, 0.0), (m.counts, m.turn)):
+            sc.key("yaw", t_of(c), heading + sgn * deg)
+        for c, depth in (m.bounce if m.bounce is not None else mv.beat_bounce(m.counts)):
+            sc.key("bounce", t_of(c), depth * pl.amp)
+        flip9 = np.tile([1.0, sgn, sgn], 3)
+        for c, v in m.torso:
+            v = np.asarray(v, dtype=np.float64)
+            sc.key("torso", t_of(c), (np.repeat(v[None], 3, 0).ravel() / 3 if v.size == 3 else v) * flip9 * pl.amp)
+        for c, v in m.head:
+            sc.key("head", t_of(c), np.asarray(v) * [1.0, sgn, sgn] * pl.amp)
+        for c, v in m.hips:
+            sc.key("hips", t_of(c), np.asarray(v) * sgn * pl.amp)
+        for c, left, right in m.arms:
+            if pl.mirror:
+                left, right = right, left
+            for side, name in (("arm_l", left), ("arm_r", right)):
+                pose = np.array(mv.ARM_POSES[name])
+                if -50.0 < pose[1] < 70.0:
+                    pose[1] += pl.arm_lift
+                sc.key(side, t_of(c), pose)
+        if m.weight:
+            sc.weight.append((t0, t1, [(t_of(c), w if not pl.mirror else 1.0 - w) for c, w in m.weight]))
+        ex, ez = pl.end
+        dx, dz = _rotate(heading, sgn * ex, ez)
+        o += (dx, dz)
+        heading += sgn * m.turn
+    for foot in ("l", "r"):
+        plants = sc.feet[foot]
+        for a, b in zip(plants[:-1], plants[1:]):
+            if a.off is None:
+                a.off = b.on - b.swing
+            a.off = min(max(a.off, a.on), b.on - 1e-3)
+    return sc
+
+
+def _eased(keys: list[tuple[float, np.ndarray]], t: np.ndarray, default: np.ndarray) -> np.ndarray:
+    """Key values (len(t), d) eased in and out between keys (a later key at the same time wins);
+    held before the first key and after the last."""
+    if not keys:
+        return np.broadcast_to(default, (len(t), len(default))).copy()
+    times = np.array([k[0] for k in keys])
+    vals = np.stack([k[1] for k in keys])
+    order = np.argsort(times, kind="stable")
+    times, vals = times[order], vals[order]
+    keep = np.append(times[1:] - times[:-1] > 1e-6, True)  # the last of equal times
+    times, vals = times[keep], vals[keep]
+    idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)
+    nxt = np.minimum(idx + 1, len(times) - 1)
+    span = np.maximum(times[nxt] - times[idx], 1e-9)
+    u = np.clip((t - times[idx]) / span, 0.0, 1.0)
+    u = np.where(nxt == idx, 0.0, u)
+    e = u * u * (3 - 2 * u)
+    return vals[idx] + (vals[nxt] - vals[idx]) * e[:, None]
+
+
 def _smoothstep(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
 
 
-def formation_paths(section_starts: np.ndarray, n: int, t: np.ndarray, rng: np.random.Generator,
-                    transition_s: float = 1.5, change_prob: float = 0.6) -> tuple[np.ndarray, list[str]]:
-    """Floor paths (n, t, 2) that hold a formation per section and move between them.
+@dataclass(frozen=True)
+class Dancer:
+    """One realised dancer: local joint rotations (t, 24, 3, 3), pelvis position (t, 3) m,
+    move label per frame (t,) (an index of :data:`troupe.data.moves.MOVE_NAMES`, -1 for none)."""
 
-    At each section boundary the group changes formation with probability ``change_prob``.
+    rotations: np.ndarray
+    root: np.ndarray
+    move_ids: np.ndarray
 
-    Each transition starts at its section boundary, lasts ``transition_s`` and uses the
-    assignment of dancers to slots that minimises the summed squared distance, along
-    straight synchronous lines, so paths never cross (see SLOT_DISTANCE).
+
+def realise(sc: _Score, n_frames: int, fps: int, knee_reach: float = 0.79) -> Dancer:
+    """Turn a dancer's score into joint rotations and a pelvis path (see the module docstring).
+
+    ``knee_reach`` is the hip-to-ankle distance (m) of the standing leg: below the leg's
+    length, so the dancer stands with soft knees.
     """
-    names = [str(rng.choice(FORMATIONS))]
-    for _ in section_starts[1:]:
-        change = rng.random() < change_prob
-        names.append(str(rng.choice([f for f in FORMATIONS if f != names[-1]])) if change else names[-1])
-    current = formation_slots(names[0], n)
-    paths = np.repeat(current[:, None, :], len(t), axis=1)
-    for start, name in zip(section_starts[1:], names[1:]):
-        target = formation_slots(name, n)
-        cost = ((current[:, None, :] - target[None, :, :]) ** 2).sum(-1)
-        _, cols = linear_sum_assignment(cost)
-        target = target[cols]
-        w = _smoothstep((t - start) / transition_s)[None, :, None]
-        active = t >= start
-        paths[:, active] = (current[:, None, :] * (1 - w) + target[:, None, :] * w)[:, active]
-        current = target
-    return paths, names
+    t = np.arange(n_frames) / fps
+    sig = lambda s: max(s * fps, 1e-3)  # noqa: E731  (seconds -> frames for gaussian_filter1d)
+    heading = _eased(sc.keys.get("yaw", []), t, np.zeros(1))[:, 0]
+    hips = _eased(sc.keys.get("hips", []), t, np.zeros(2))
+    yaw = np.deg2rad(heading + hips[:, 1])
+
+    # --- feet on the floor: planted state, toe position, heading, heel; anchors in swings
+    state = {}
+    for foot in ("l", "r"):
+        plants = sc.feet[foot]
+        on = np.array([p.on for p in plants])
+        off = np.array([p.off if p.off is not None else np.inf for p in plants])
+        k = np.clip(np.searchsorted(on, t, side="right") - 1, 0, len(plants) - 1)
+        planted = t <= off[k]
+        nxt = np.minimum(k + 1, len(plants) - 1)
+        u = np.clip((t - off[k]) / np.maximum(on[nxt] - off[k], 1e-9), 0.0, 1.0)
+        xz_k = np.array([[p.x, p.z] for p in plants])
+        anchor = np.where(planted[:, None], xz_k[k], xz_k[k] + (xz_k[nxt] - xz_k[k]) * _smoothstep(u)[:, None])
+        bearing = planted & np.array([p.weight for p in plants])[k]
+        state[foot] = dict(plants=plants, k=k, nxt=nxt, planted=planted, u=u, anchor=anchor, bearing=bearing,
+                           on=on, off=off)
+
+    # --- the weight: on the foot that bears it alone, else the move's split or the foot that landed last
+    wl = np.full(n_frames, np.nan)
+    only_l = state["l"]["bearing"] & ~state["r"]["bearing"]
+    only_r = state["r"]["bearing"] & ~state["l"]["bearing"]
+    both = state["l"]["bearing"] & state["r"]["bearing"]
+    last_l = state["l"]["on"][state["l"]["k"]] >= state["r"]["on"][state["r"]["k"]]
+    wl[both] = np.where(last_l[both], 0.8, 0.2)
+    for t0, t1, keys in sc.weight:
+        inside = both & (t >= t0) & (t < t1)
+        if inside.any():
+            wl[inside] = _eased([(a, np.array([w])) for a, w in keys], t[inside], np.array([0.5]))[:, 0]
+    wl[only_l], wl[only_r] = 1.0, 0.0
+    good = ~np.isnan(wl)
+    wl = np.interp(t, t[good], wl[good]) if good.any() else np.full(n_frames, 0.5)
+    wl = gaussian_filter1d(wl, sig(0.07), mode="nearest")
+
+    # --- the pelvis over the feet, behind the toes
+    al, ar = state["l"]["anchor"], state["r"]["anchor"]
+    mid = (al + ar) / 2
+    support = wl[:, None] * al + (1 - wl[:, None]) * ar
+    behind = np.stack(_rotate(heading, 0.0, -PELVIS_BEHIND_TOES), -1)
+    pxz = mid + 0.75 * (support - mid) + behind
+    pxz = gaussian_filter1d(pxz, sig(0.05), axis=0, mode="nearest")
+    air = np.zeros(n_frames, dtype=bool)
+    flights = []
+    for t0, t1 in sc.jumps:
+        i0, i1 = int(np.ceil(t0 * fps)), int(np.floor(t1 * fps))
+        if i1 <= 0 or i0 >= n_frames:
+            continue
+        a, b = max(i0 - 1, 0), min(i1 + 1, n_frames - 1)
+        inside = (t > t0) & (t < t1)
+        air |= inside
+        flights.append((t0, t1, a, b, inside))
+        w = (t[inside] - t[a]) / max(t[b] - t[a], 1e-9)
+        pxz[inside] = pxz[a] + (pxz[b] - pxz[a]) * w[:, None]
+
+    roll = np.deg2rad(hips[:, 0] + 5.0 * (wl - 0.5) * 2.0)
+    bounce = _eased(sc.keys.get("bounce", []), t, np.zeros(1))[:, 0]
+    pitch = np.deg2rad(4.0 + 40.0 * np.clip(bounce, 0.0, None))
+    pelvis_rot = leg_ik.rot_y(yaw) @ leg_ik.rot_x(pitch) @ leg_ik.rot_z(roll)
+
+    # --- toe paths: planted, swinging (through waypoints relative to the body), flying
+    def body_point(i: np.ndarray, x: float, z: float) -> np.ndarray:
+        wx, wz = _rotate(heading[i], x, z)
+        return np.stack((pxz[i, 0] + wx, pxz[i, 1] + wz), -1)
+
+    toes, foot_rots = {}, {}
+    for foot in ("l", "r"):
+        s = state[foot]
+        plants = s["plants"]
+        toe = np.zeros((n_frames, 3))
+        fyaw = np.zeros(n_frames)
+        fpitch = np.zeros(n_frames)
+        pl = s["planted"]
+        k = s["k"]
+        toe[:, 0], toe[:, 2] = s["anchor"][:, 0], s["anchor"][:, 1]
+        base_yaw = np.array([p.yaw for p in plants])
+        piv = np.array([p.pivot for p in plants])
+        start = np.array([max(p.heel_from, p.on) for p in plants])
+        h_at_start = np.interp(start, t, heading)
+        fyaw[pl] = base_yaw[k[pl]] + np.where(piv[k[pl]], heading[pl] - h_at_start[k[pl]], 0.0)
+        heel = np.array([p.heel for p in plants])
+        ramp = np.minimum(np.clip((t - start[k]) / 0.15, 0, 1), np.clip((s["off"][k] - t) / 0.15, 0, 1))
+        fpitch[pl] = (heel[k] * _smoothstep(ramp))[pl]
+        swing = ~pl
+        # swing: from the lift-off plant through the vias to the landing plant
+        vias = sorted(sc.vias[foot])
+        for ki in np.unique(k[swing]):
+            idx = np.flatnonzero(swing & (k == ki))
+            a, b = plants[ki], plants[min(ki + 1, len(plants) - 1)]
+            ta, tb = a.off, b.on
+            inner = [v for v in vias if ta < v[0] < tb]
+            # waypoints: (time, kind, data)
+            way = [(ta, "plant", a)] + [(v[0], "via", v) for v in inner] + [(tb, "plant", b)]
+            seg = np.searchsorted([w[0] for w in way], t[idx], side="right") - 1
+            seg = np.clip(seg, 0, len(way) - 2)
+            for si in np.unique(seg):
+                j = idx[seg == si]
+                (wa_t, ka, da), (wb_t, kb, db) = way[si], way[si + 1]
+                u = np.clip((t[j] - wa_t) / max(wb_t - wa_t, 1e-9), 0, 1)
+                pa = np.tile([da.x, da.z], (len(j), 1)) if ka == "plant" else body_point(j, da[1], da[3])
+                pb = np.tile([db.x, db.z], (len(j), 1)) if kb == "plant" else body_point(j, db[1], db[3])
+                ya = 0.0 if ka == "plant" else da[2]
+                yb = 0.0 if kb == "plant" else db[2]
+                if ka == "plant" and kb == "plant":
+                    hor = _smoothstep((u - 0.12) / 0.76)
+                    y = b.lift * np.sin(np.pi * u) ** 0.7
+                    pitch_f = 15.0 * np.sin(np.pi * u)
+                elif ka == "plant":
+                    hor = _smoothstep((u - 0.15) / 0.85)
+                    y = yb * (1 - (1 - u) ** 2)
+                    pitch_f = db[4] * u
+                elif kb == "plant":
+                    hor = _smoothstep(u / 0.85)
+                    y = ya * (1 - u ** 2)
+                    pitch_f = da[4] * (1 - u)
+                else:
+                    hor = _smoothstep(u)
+                    y = ya + (yb - ya) * hor
+                    pitch_f = da[4] + (db[4] - da[4]) * hor
+                xz = pa + (pb - pa) * hor[:, None]
+                toe[j, 0], toe[j, 1], toe[j, 2] = xz[:, 0], y, xz[:, 1]
+                fpitch[j] = pitch_f
+            ya_yaw, yb_yaw = a.yaw, b.yaw
+            if a.pivot:
+                ya_yaw = a.yaw + float(np.interp(ta, t, heading) - np.interp(max(a.heel_from, a.on), t, heading))
+            uu = np.clip((t[idx] - ta) / max(tb - ta, 1e-9), 0, 1)
+            fyaw[idx] = ya_yaw + (yb_yaw - ya_yaw) * _smoothstep(uu)
+        toes[foot], foot_rots[foot] = toe, (fyaw, fpitch)
+
+    # --- pelvis height: standing on soft knees over the planted feet, sinking by the bounce
+    longest = min(leg_ik.leg_lengths("l")[1], leg_ik.leg_lengths("r")[1])
+    stand = np.full(n_frames, np.inf)
+    ceiling = np.full(n_frames, np.inf)
+    ankles = {}
+    for foot in ("l", "r"):
+        fyaw, fpitch = foot_rots[foot]
+        rot = leg_ik.foot_rotation(np.deg2rad(fyaw), np.deg2rad(fpitch))
+        ankle = leg_ik.ankle_from_toe(foot, toes[foot], rot)
+        ankles[foot] = (ankle, rot)
+        down = state[foot]["planted"]
+        h_stand = leg_ik.max_pelvis_height(foot, pxz, pelvis_rot, ankle, knee_reach)
+        stand = np.where(down, np.minimum(stand, h_stand), stand)
+        h_max = leg_ik.max_pelvis_height(foot, pxz, pelvis_rot, ankle, 0.995 * longest)
+        ceiling = np.where(air, ceiling, np.minimum(ceiling, h_max))
+    good = np.isfinite(stand)
+    stand = np.interp(t, t[good], stand[good]) if good.any() else np.full(n_frames, skeleton.REST_PELVIS_HEIGHT)
+    stand = gaussian_filter1d(stand, sig(0.08), mode="nearest")
+    py = np.minimum(stand - bounce, ceiling)
+    for t0, t1, a, b, inside in flights:
+        w = (t[inside] - t[a]) / max(t[b] - t[a], 1e-9)
+        py[inside] = py[a] + (py[b] - py[a]) * w + 0.5 * GRAVITY * (t[inside] - t0) * (t1 - t[inside])
+    pelvis = np.stack((pxz[:, 0], py, pxz[:, 1]), -1)
+
+    # --- feet in flight: carried by the body, tucked, toes pointed
+    for t0, t1, a, b, inside in flights:
+        for foot in ("l", "r"):
+            s = state[foot]
+            if s["planted"][inside].any() or not s["planted"][a] or not s["planted"][b]:
+                continue  # this foot is on the floor or swinging through waypoints (a hop's free leg)
+            rel_a = np.array(_rotate(-heading[a], toes[foot][a, 0] - pelvis[a, 0], toes[foot][a, 2] - pelvis[a, 2]))
+            rel_b = np.array(_rotate(-heading[b], toes[foot][b, 0] - pelvis[b, 0], toes[foot][b, 2] - pelvis[b, 2]))
+            ya, yb = toes[foot][a, 1] - pelvis[a, 1], toes[foot][b, 1] - pelvis[b, 1]
+            w = (t[inside] - t[a]) / max(t[b] - t[a], 1e-9)
+            rel = rel_a[None] + (rel_b - rel_a)[None] * w[:, None]
+            wx, wz = _rotate(heading[inside], rel[:, 0], rel[:, 1])
+            toe = toes[foot]
+            toe[inside, 0] = pelvis[inside, 0] + wx
+            toe[inside, 2] = pelvis[inside, 2] + wz
+            toe[inside, 1] = pelvis[inside, 1] + ya + (yb - ya) * w + 0.1 * np.sin(np.pi * w)
+            fyaw, fpitch = foot_rots[foot]
+            fyaw[inside] = heading[inside]
+            fpitch[inside] = 30.0 * np.sin(np.pi * w)
+            rot = leg_ik.foot_rotation(np.deg2rad(fyaw), np.deg2rad(fpitch))
+            ankles[foot] = (leg_ik.ankle_from_toe(foot, toe, rot), rot)
+
+    # --- the legs by IK, the upper body by layers
+    mats = np.tile(np.eye(3), (n_frames, skeleton.NUM_JOINTS, 1, 1))
+    mats[:, 0] = pelvis_rot
+    for foot in ("l", "r"):
+        ankle, rot = ankles[foot]
+        rh, rk, ra = leg_ik.solve_leg(foot, pelvis, pelvis_rot, ankle, rot)
+        mats[:, J[f"{foot}_hip"]], mats[:, J[f"{foot}_knee"]], mats[:, J[f"{foot}_ankle"]] = rh, rk, ra
+    torso = np.deg2rad(_eased(sc.keys.get("torso", []), t, np.zeros(9)).reshape(n_frames, 3, 3))
+    lean = np.deg2rad(3.0 + 30.0 * np.clip(bounce, 0.0, None))
+    counter = np.stack((-pitch * 0.6 + lean, -np.deg2rad(hips[:, 1]) * 0.8, -roll * 0.8), -1)
+    for seg, joint in enumerate(("spine1", "spine2", "spine3")):
+        angles = torso[:, seg] + counter / 3
+        mats[:, J[joint]] = leg_ik.euler_xyz(angles)
+    head = np.deg2rad(_eased(sc.keys.get("head", []), t, np.zeros(3)))
+    mats[:, J["neck"]] = leg_ik.euler_xyz(head / 2 - np.stack((lean, 0 * lean, 0 * lean), -1) / 2)
+    mats[:, J["head"]] = leg_ik.euler_xyz(head / 2)
+    rest = np.array(mv.ARM_POSES["relaxed"])
+    for side, sgn in (("l", 1.0), ("r", -1.0)):
+        pose = np.deg2rad(_eased(sc.keys.get(f"arm_{side}", []), t, rest))
+        shoulder = leg_ik.rot_y(-pose[:, 0]) @ leg_ik.rot_z(pose[:, 1]) @ leg_ik.rot_x(pose[:, 2])
+        elbow = leg_ik.rot_y(-pose[:, 3])
+        collar = leg_ik.rot_z(0.15 * np.clip(pose[:, 1], 0.0, None))
+        wrist = leg_ik.rot_y(-0.2 * pose[:, 3])
+        if sgn < 0:
+            shoulder, elbow, collar, wrist = (leg_ik.mirrored(r) for r in (shoulder, elbow, collar, wrist))
+        mats[:, J[f"{side}_shoulder"]], mats[:, J[f"{side}_elbow"]] = shoulder, elbow
+        mats[:, J[f"{side}_collar"]], mats[:, J[f"{side}_wrist"]] = collar, wrist
+    labels = np.full(n_frames, -1, dtype=np.int16)
+    for t0, t1, mid_ in sc.labels:
+        labels[(t >= t0) & (t < t1)] = mid_
+    return Dancer(mats, pelvis, labels)
 
 
-def _beat_phase(t: np.ndarray, beat_times: np.ndarray, tempo_bpm: float) -> np.ndarray:
-    """Beats elapsed at times t (s): linear through the beat grid, extended at both ends."""
-    t0 = beat_times[0] if len(beat_times) else 0.0
-    return (t - t0) * tempo_bpm / 60.0
-
-
-def _moves_pose(moves: tuple[Component, ...], phase: np.ndarray, gain: np.ndarray) -> np.ndarray:
-    """Summed joint angles (t, 24, 3) radians of ``moves`` at beat phases (t,) scaled by gain (t,)."""
-    out = np.zeros((len(phase), skeleton.NUM_JOINTS, 3))
-    for c in moves:
-        wave = np.cos(2 * np.pi * (phase / c.cycle - c.offset))  # extremes (speed minima) on the beat grid
-        if c.rectify:
-            wave = np.abs(wave)
-        out[:, J[c.joint], c.axis] += np.deg2rad(c.amp) * gain * wave
-    return out
-
-
-def section_weights(t: np.ndarray, starts: np.ndarray, blend_s: float = 0.5) -> np.ndarray:
-    """Cross-fade weights (sections, t) summing to 1, ramping over ``blend_s`` at each boundary."""
-    ups = [np.ones_like(t)] + [_smoothstep((t - s) / blend_s + 0.5) for s in starts[1:]] + [np.zeros_like(t)]
-    return np.stack([ups[k] - ups[k + 1] for k in range(len(starts))])
-
-
-def _mirror_pose(rot: np.ndarray) -> np.ndarray:
-    """Mirror local axis-angle poses (..., 24, 3) across the body's sagittal (x = 0) plane."""
-    out = rot[..., list(skeleton.MIRROR), :].copy()
-    out[..., 1:] *= -1.0
-    return out
-
-
+# ----------------------------------------------------------------------------- the group
 @dataclass(frozen=True)
 class GroupDance:
     """One synthetic group: ``smpl_poses`` (n, t, 72) axis-angle, ``root_trans`` (n, t, 3) m,
-    and the formation names per section."""
+    the formation names per section, and ``move_ids`` (n, t) int16 indices of
+    :data:`troupe.data.moves.MOVE_NAMES` (-1 for none)."""
 
     smpl_poses: np.ndarray
     root_trans: np.ndarray
     formations: tuple[str, ...]
+    move_ids: np.ndarray
+    devices: tuple[str, ...] = ()
+
+    @property
+    def move_names(self) -> tuple[str, ...]:
+        """The names the ``move_ids`` index."""
+        return mv.MOVE_NAMES
 
 
 def dance_for_track(track, num_dancers: int, seed: int, fps: int = FPS) -> GroupDance:
     """Choreograph ``num_dancers`` to a :class:`troupe.data.music_synth.Track`.
 
     Deterministic for (track, num_dancers, seed). Returns poses on the SMPL skeleton
-    with every dancer facing +z and the lowest foot on the floor outside jumps.
+    with the dancers facing +z at the start and the planted feet on the floor (y = 0).
     """
     rng = np.random.default_rng(seed)
-    spec = style_spec(track.style)
     n_frames = int(round(len(track.wave) / track.sr * fps))
-    t = np.arange(n_frames) / fps
-    energy = np.asarray(track.energy_at(t), dtype=np.float64)
-    starts = np.array([s.start_s for s in track.sections])
-
-    # one choreography per section, shared by the group
-    plan = []
-    for k in range(len(starts)):
-        plan.append({
-            "moves": ARM_MOVES[rng.choice(spec.arms)] + TORSO_MOVES[rng.choice(spec.torso)]
-            + LEG_MOVES[rng.choice(spec.legs)] + HEAD_MOVES[rng.choice(spec.head)],
-            "canon": bool(rng.random() < 0.25) and num_dancers > 1,
-            "mirror_odd": bool(rng.random() < 0.3),
-        })
-    gain_base = spec.size * (0.35 + 0.65 * energy)
-
-    # per-dancer variation
-    amp_scale = rng.uniform(0.85, 1.15, num_dancers)
-    time_offset = np.clip(rng.normal(0.0, 1.2, num_dancers), -3, 3) / fps
-    yaw = np.deg2rad(rng.normal(0.0, 4.0, num_dancers))
-    paths, names = formation_paths(starts, num_dancers, t, rng)
-
-    weights = section_weights(t, starts)
-    rot = np.zeros((num_dancers, n_frames, skeleton.NUM_JOINTS, 3))
-    rot[:, :, J["l_shoulder"], 2] = -np.deg2rad(spec.arm_base)
-    rot[:, :, J["r_shoulder"], 2] = np.deg2rad(spec.arm_base)
+    clock = BeatClock(np.asarray(track.beat_times, dtype=np.float64), float(track.tempo_bpm))
+    plan = plan_group(track, num_dancers, rng)
+    start = formation_slots(plan.formations[0], num_dancers)
+    poses = np.zeros((num_dancers, n_frames, skeleton.NUM_JOINTS * 3), dtype=np.float32)
+    root = np.zeros((num_dancers, n_frames, 3), dtype=np.float32)
+    labels = np.full((num_dancers, n_frames), -1, dtype=np.int16)
     for i in range(num_dancers):
-        phase = _beat_phase(t + time_offset[i], track.beat_times, track.tempo_bpm)
-        for k, p in enumerate(plan):
-            live = weights[k] > 0
-            shifted = phase[live] - (i % 4) * 0.5 if p["canon"] else phase[live]
-            part = _moves_pose(p["moves"], shifted, (gain_base * amp_scale[i] * weights[k])[live])
-            rot[i, live] += _mirror_pose(part) if p["mirror_odd"] and i % 2 == 1 else part
-        rot[i, :, 0, 1] += yaw[i]
-
-    # steps: a lateral sway of the root on a two-beat cycle, sized by energy
-    phase0 = _beat_phase(t[None, :] + time_offset[:, None], track.beat_times, track.tempo_bpm)
-    step = STEP_SIZE * spec.step * np.cos(np.pi * phase0) * (0.4 + 0.6 * energy)[None, :]
-
-    poses = torch.as_tensor(rot, dtype=torch.float32)
-    with torch.no_grad():
-        joints = skeleton.forward_kinematics(poses, torch.zeros(num_dancers, n_frames, 3))
-    lowest = skeleton.lowest_foot_height(joints).numpy()
-    height = -lowest + _jumps(spec, phase0, energy, rng)
-    root = np.stack((paths[..., 0] + step, height, paths[..., 1]), axis=-1)
-    return GroupDance(
-        smpl_poses=rot.reshape(num_dancers, n_frames, -1).astype(np.float32),
-        root_trans=root.astype(np.float32),
-        formations=tuple(names),
-    )
-
-
-def _jumps(spec: StyleSpec, phase: np.ndarray, energy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Root lift (n, t) m: parabolic hops of ~15 cm on some downbeats of high-energy parts."""
-    lift = np.zeros_like(phase)
-    if not spec.jumps:
-        return lift
-    bar = np.floor(phase / 4.0)
-    within = phase - 4.0 * bar  # beats into the bar
-    chosen = rng.random(int(bar.max()) + 2) < 0.35
-    hop = (within < 0.5) & chosen[np.clip(bar.astype(int), 0, len(chosen) - 1)] & (energy[None, :] > 0.75)
-    x = within / 0.5
-    lift[hop] = 0.15 * 4 * x[hop] * (1 - x[hop])
-    return lift
+        lag = float(np.clip(rng.normal(0.0, 1.0), -2.5, 2.5)) / fps
+        score = _score(plan.placements[i], clock, start[i], lag)
+        dancer = realise(score, n_frames, fps, knee_reach=float(rng.uniform(0.775, 0.795)))
+        rotvec = Rotation.from_matrix(dancer.rotations.reshape(-1, 3, 3)).as_rotvec()
+        poses[i] = rotvec.reshape(n_frames, -1)
+        root[i] = dancer.root
+        labels[i] = dancer.move_ids
+    return GroupDance(poses, root, tuple(plan.formations), labels, tuple(plan.devices))

@@ -107,6 +107,8 @@ def write_dataset(out: str | Path, cfg: SynthConfig, overwrite: bool = False, pr
             motion = {
                 "smpl_poses": dance.smpl_poses,
                 "root_trans": dance.root_trans,
+                "move_names": list(dance.move_names),
+                "move_ids": dance.move_ids,
                 "meta": {
                     "orig_start": 0,
                     "orig_end": int(dance.root_trans.shape[1]),
@@ -114,6 +116,7 @@ def write_dataset(out: str | Path, cfg: SynthConfig, overwrite: bool = False, pr
                     "style": track.style,
                     "tempo_bpm": float(track.tempo_bpm),
                     "formations": list(dance.formations),
+                    "devices": list(dance.devices),
                     "synthetic": True,
                 },
             }
