@@ -29,6 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from troupe import skeleton, spill
+from troupe.constants import MAX_SHIFT_S
 from troupe.metrics.beat import BAILANDO_SMOOTH_S
 
 #: Gaussian sigma (s) on the joint speed before its minima are found by :func:`joint_speed_minima`
@@ -36,8 +37,6 @@ from troupe.metrics.beat import BAILANDO_SMOOTH_S
 KINEMATIC_SMOOTH_S = 0.05
 #: Kinematic beats closer than this (s) are one beat.
 MIN_BEAT_GAP_S = 0.15
-#: A kinematic beat moves at most this far (s) to reach a music beat.
-MAX_SHIFT_S = 0.15
 #: The playback rate between anchors stays within 1 +- this.
 MAX_RATE_CHANGE = 0.35
 

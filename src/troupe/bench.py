@@ -14,7 +14,6 @@ decoder and global motion predictor per decoded dancer-frame (:func:`flops_per_d
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -189,49 +188,3 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
             "machine": machine_info(), "matmul_peak_gflops": peaks, "matmul_sustained_gflops": sustained,
             "flops_per_dancer_frame": flops_per_dancer_frame(cfg), "flops_per_window": flops_per_window(cfg),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1), "results": rows}
-
-
-def cmd_bench(args: argparse.Namespace) -> None:
-    from troupe.fileio import check_output_path
-
-    if args.out:
-        check_output_path(args.out, overwrite=args.overwrite)
-    model = None
-    if args.preset:
-        from troupe.config import preset
-        from troupe.model.pdvae import PDVAE
-
-        torch.manual_seed(0)
-        model = PDVAE(preset(args.preset).model)
-    precisions = ("fp32", "bf16") if args.precision == "both" else (args.precision,)
-    result = run(args.checkpoint, tuple(args.dancers), args.seconds, precisions, model=model)
-    peaks = ", ".join(f"{k} {v} GFLOP/s" for k, v in result["matmul_peak_gflops"].items())
-    sustained = ", ".join(f"{k} {v}" for k, v in result["matmul_sustained_gflops"].items())
-    print(f"matmul peak on this machine: {peaks} (best single product); sustained over 2 s: {sustained}")
-    if "bf16" in precisions and not result["machine"]["bf16_native"]:
-        print("bf16 not timed: this CPU has no native bf16 (AVX512-BF16 or AMX); oneDNN's emulation is slower than fp32")
-    for r in result["results"]:
-        print(f"{r['precision']:>5} {r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
-              f"{r['dancer_frames_per_s']:.0f} dancer-frames/s; model {100 * r['model_share_of_wall']:.0f} % of the "
-              f"time at {r['model_gflops']:.0f} GFLOP/s ({100 * r['fraction_of_peak']:.0f} % of the {r['precision']} "
-              f"peak, {100 * r['fraction_of_sustained_peak']:.0f} % of the sustained one)")
-    if args.out:
-        write_json(args.out, result)
-        print(f"wrote {args.out}")
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``troupe bench``."""
-    from troupe.cli import positive_int, seconds
-
-    p = sub.add_parser("bench", help="generation speed on this machine against its matmul peak")
-    p.add_argument("--out", help="JSON file to write")
-    p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
-    p.add_argument("--dancers", nargs="+", type=positive_int, default=[1, 10, 100], help="dancer counts")
-    p.add_argument("--seconds", type=seconds, default=10.0, help="seconds of music per run (default 10)")
-    p.add_argument("--precision", choices=("auto", "fp32", "bf16", "both"), default="both",
-                   help="precision(s) to time (default both: fp32, then bf16 where the CPU has it)")
-    p.add_argument("--preset", choices=("tiny", "paper"),
-                   help="time this preset with random weights instead of a checkpoint")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing JSON file")
-    p.set_defaults(func=cmd_bench)

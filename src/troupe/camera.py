@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from troupe.errors import TroupeError
-from troupe.skeleton import JOINT_INDEX
 
 _PITCH = math.radians(18.0)
 #: Fixed camera presets: name -> (viewing direction, world up hint), world 3-vectors.
@@ -171,5 +170,7 @@ def camera_path(joints: np.ndarray, camera: str, width: int, height: int, fps: i
 def draw_order(frame: np.ndarray, camera: Camera) -> np.ndarray:
     """Painter's order of the dancers in one frame (N, 24, 3) metres: (N,) dancer
     indices, farthest pelvis first."""
+    from troupe.skeleton import JOINT_INDEX  # here: `troupe --help` reads CAMERA_NAMES without torch
+
     depth = camera.to_camera(frame[:, JOINT_INDEX["pelvis"]])[:, 2]
     return np.argsort(-depth, kind="stable")

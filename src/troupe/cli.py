@@ -16,9 +16,9 @@ from troupe import __version__
 from troupe.errors import TroupeError
 
 #: Modules that add subcommands: each has ``register(subparsers)``.
+#: They import only what their arguments need; each command imports its own work when it runs.
 COMMAND_MODULES: tuple[str, ...] = ("troupe.generate_commands", "troupe.data.commands", "troupe.train_commands",
-                                     "troupe.fit_modes", "troupe.evaluate", "troupe.output_commands", "troupe.bench",
-                                     "troupe.serve.commands")
+                                     "troupe.measure_commands", "troupe.output_commands", "troupe.serve.commands")
 
 
 def positive_int(text: str) -> int:
@@ -78,10 +78,20 @@ def seconds(text: str) -> float:
 
 
 # ----------------------------------------------------------------------------- parser
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line, like every other troupe error:
+    ``troupe: error: MESSAGE (see 'troupe SUBCOMMAND --help')``, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"troupe: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="troupe", description="Music to 3D group dance for any number of dancers.")
+    """The whole command line. Command modules import only what their arguments need (no torch,
+    scipy, librosa, matplotlib): ``--help`` and usage errors answer at once."""
+    parser = Parser(prog="troupe", description="Music to 3D group dance for any number of dancers.")
     parser.add_argument("--version", action="version", version=f"troupe {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
     for module in COMMAND_MODULES:
         importlib.import_module(module).register(sub)

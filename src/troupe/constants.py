@@ -15,6 +15,12 @@ UP_AXIS = 1
 MAX_MUSIC_SECONDS = 1800.0  # 30 minutes of music
 MAX_DANCERS = 10_000
 
+#: Dancers decoded at once by ``troupe generate`` (at most; a colour class of the neighbour graph may be
+#: smaller; ``--batch``). The model's activations grow with it: with the paper preset, 64 instead of 32 raised
+#: peak memory from about 1.45 to 1.75-2.0 GB at 300 dancers, and bought no speed (7 680 frame rows per matrix
+#: product already fill the cores).
+DECODE_BATCH = 32
+
 #: The largest sampling temperature accepted (``troupe generate --temperature``); beyond it the
 #: sampled phase shifts are noise.
 MAX_TEMPERATURE = 3.0
@@ -24,6 +30,13 @@ MAX_TEMPERATURE = 3.0
 #: draws; 0.9, what the training groups' posteriors show, brings GMC to the data's but raises FID_k
 #: on every benchmark set (checkpoints/README.md, "Sampling").
 DEFAULT_UNISON = 0.0
+
+#: Beat snapping (:mod:`troupe.beat_snap`) moves a kinematic beat at most this far (s) to reach a music beat.
+MAX_SHIFT_S = 0.15
+
+#: The largest ``troupe fit-modes --scale`` (ModelConfig.mode_scale): beyond twice the way to a mode,
+#: F and B leave what was fitted.
+MAX_MODE_SCALE = 2.0
 
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000

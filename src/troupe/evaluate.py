@@ -14,9 +14,7 @@ score is undefined, e.g. GMC of a single dancer or BAS without music, are left o
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -31,7 +29,6 @@ from troupe import metrics as M
 from troupe.choreography import Choreography, file_sha256
 from troupe.data import feature_cache, gdance
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path, check_output_path
 
 log = logging.getLogger(__name__)
 
@@ -347,34 +344,3 @@ def to_json(result: Evaluation) -> dict:
         return None if d is None else {k: (v if math.isfinite(v) else None) for k, v in d.items()}
     return {**result.info, "metrics": clean(result.metrics), "floor_metrics": clean(result.floor),
             "notes": result.notes}
-
-
-def cmd_evaluate(args: argparse.Namespace) -> None:
-    if args.out:
-        check_output_path(args.out, overwrite=args.overwrite)
-    result = evaluate(args.generated, args.reference, split=args.split, generated_split=args.generated_split,
-                      floor=not args.no_floor, published_bug=args.published_bug, progress=not args.quiet)
-    print(format_table(result))
-    if args.out:
-        with atomic_path(args.out, overwrite=args.overwrite) as tmp:
-            tmp.write_text(json.dumps(to_json(result), indent=2) + "\n")
-        print(f"wrote {args.out}")
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``troupe evaluate``."""
-    splits = ("train", "val", "test")
-    p = sub.add_parser("evaluate", help="score generated dances with the field's metrics against a dataset")
-    p.add_argument("generated", metavar="GENERATED_DIR",
-                   help="folder of choreography .npz files, or a dataset folder (its --generated-split is scored)")
-    p.add_argument("--reference", required=True, metavar="DATASET_DIR", help="real dataset in the AIOZ-GDance layout")
-    p.add_argument("--out", metavar="METRICS.json", help="also write the metrics as JSON")
-    p.add_argument("--split", default="test", choices=splits, help="reference split to compare with (default test)")
-    p.add_argument("--generated-split", default="test", choices=splits,
-                   help="when GENERATED_DIR is a dataset: the split scored as generated (default test)")
-    p.add_argument("--published-bug", action="store_true",
-                   help="reproduce the published evaluation code's acceleration bug and 1/120 s frame time")
-    p.add_argument("--no-floor", action="store_true", help="skip scoring the reference's train split (the floor)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=cmd_evaluate)

@@ -27,6 +27,7 @@ How one track of any length becomes one continuous dance:
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -39,7 +40,7 @@ from tqdm import tqdm
 
 from troupe import __version__, audio, beat_snap, footlock, skeleton, spill
 from troupe.choreography import Choreography, file_sha256
-from troupe.constants import DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
@@ -51,10 +52,8 @@ from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # no
 from troupe.separation import resolve_collisions, separate_bodies
 from troupe.start_positions import check_spacing, formation, sample_start_positions
 
-#: Dancers decoded at once (at most; a colour class of the neighbour graph may be smaller). The model's
-#: activations grow with it: with the paper preset, 64 instead of 32 raised peak memory from about 1.45 to
-#: 1.75-2.0 GB at 300 dancers, and bought no speed (7 680 frame rows per matrix product already fill the cores).
-DECODE_BATCH = 32
+#: Each stage of a generation is announced here at INFO (the CLI shows ``troupe: ...`` lines; --quiet hides them).
+log = logging.getLogger(__name__)
 
 #: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
 #: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
@@ -157,6 +156,8 @@ class DanceGenerator:
             feats = music
         else:
             path = Path(music)
+            log.info("reading the music %s and its features: onsets, beats, chroma (the first run in a new "
+                     "environment also compiles librosa's kernels, 25-30 s)", path.name)
             feats = audio.music_features(path, fps=self.cfg.fps, duration=duration, max_seconds=max_seconds)
             meta.update(music=str(path), music_sha256=file_sha256(path))
         total = feats.num_frames
@@ -196,6 +197,7 @@ class DanceGenerator:
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents,
                                             float(temperature), float(unison))
+        log.info("forward kinematics%s", " and foot locking" if foot_lock else "")
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
@@ -207,6 +209,7 @@ class DanceGenerator:
                 poses[part], root[part] = p, r
             joints[part] = j
             spill.release(poses, joints, contacts)
+        log.info("separating bodies that touch")
         joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
@@ -299,6 +302,7 @@ class DanceGenerator:
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
+        log.info("generating %d dancer%s x %.1f s in %d windows", n, "s" * (n != 1), total / self.cfg.fps, len(starts))
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
             # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
@@ -363,11 +367,15 @@ class DanceGenerator:
         bar.close()
         root_xz = root_xz[:, :total]
         if beats is not None:
+            log.info("beat snap: re-timing each dancer onto the music's beats")
             beat_snap.snap_dance(rot6d, contacts, height, root_xz, beats, total, self.cfg.fps,
                                  _dancer_chunks(n, total))
         if keys is not None:
+            log.info("following the keyframes")
             root_xz = follow_paths(root_xz, keys, self.cfg.fps)
+        log.info("separating paths that collide")
         root_xz = resolve_collisions(root_xz)
+        log.info("joint angles")
         poses = spill.allocate((n, total, skeleton.NUM_JOINTS * 3), spilled)
         for part in _dancer_chunks(n, total):
             d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)

@@ -81,9 +81,8 @@ def _every(text: str) -> float | str:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe generate`` and ``troupe demo``."""
-    from troupe.constants import DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
-    from troupe.beat_snap import MAX_SHIFT_S
-    from troupe.generate import DECODE_BATCH
+    from troupe.constants import (DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_SHIFT_S,
+                                  MAX_TEMPERATURE)
     from troupe.precision import PRECISIONS
     from troupe.start_positions import FORMATIONS
 

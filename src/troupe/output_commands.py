@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from troupe.cli import positive_int, seconds
 from troupe.errors import TroupeError
 
@@ -130,6 +128,7 @@ def _dataset_phase(root: Path):
 def _model_phase(root: Path, checkpoint: str, split: str):
     """The model's own phase manifold: posterior phase features (A sin 2pi(Ft - S), A cos ...) of every
     dancer of a dataset split, window after window, labelled by sequence (the paper's Fig. 2)."""
+    import numpy as np
     import torch
 
     from troupe.data import gdance
@@ -209,7 +208,7 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe render``, ``export``, ``view`` and ``plot``."""
     from troupe.export import FORMATS
-    from troupe.render import CAMERA_NAMES
+    from troupe.camera import CAMERA_NAMES
 
     render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
     _add_input(render)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import torch
-
 from troupe.errors import TroupeError
 
 #: Choices of ``--precision``.
@@ -29,6 +27,8 @@ def bf16_supported() -> bool:
     matmuls 3-4x slower than fp32 (measured: 34 against 122 GFLOP/s), so that does not count.
     Asks torch's CPU feature probe; without it (another torch), the flags of ``/proc/cpuinfo``.
     """
+    import torch  # here, not at the top: `troupe --help` reads PRECISIONS without torch
+
     probes = [getattr(torch.cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
     if all(callable(p) for p in probes):
         return any(bool(p()) for p in probes)

@@ -24,8 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import soundfile as sf
-from scipy import signal
 
 from troupe.fileio import atomic_path
 
@@ -207,6 +205,8 @@ def _hits(pattern: str, marks: str) -> np.ndarray:
 def _noise_shot(rng: np.random.Generator, sr: int, length_s: float, band: tuple[float, float],
                 decay_s: float) -> np.ndarray:
     """Band-passed white noise (Hz band) under an exponential decay; (round(length_s * sr),)."""
+    from scipy import signal  # here: `troupe --help` reads STYLES without scipy
+
     n = round(length_s * sr)
     sos = signal.butter(2, (min(band[0], 0.4 * sr), min(band[1], 0.475 * sr)), "bandpass", fs=sr, output="sos")
     return signal.sosfilt(sos, rng.standard_normal(n)) * np.exp(-np.arange(n) / (sr * decay_s))
@@ -412,6 +412,8 @@ def random_track(duration_s: float, seed: int, sr: int = 22050) -> Track:
 
 def write_wav(track: Track, path: str | os.PathLike) -> Path:
     """Write ``track.wave`` to ``path`` as 16-bit PCM WAV (crash-safe); returns the path."""
+    import soundfile as sf
+
     out = Path(path)
     with atomic_path(out) as tmp:
         sf.write(tmp, track.wave, track.sr, subtype="PCM_16", format="WAV")
