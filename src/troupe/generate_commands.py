@@ -1,24 +1,90 @@
-"""``troupe generate``: music -> a group dance (.npz) for any number of dancers."""
+"""``troupe generate``: music -> a group dance for any number of dancers, written as a choreography
+(.npz), a video with the music (.mp4), a browser viewer (.html) or an export (.glb, .bvh); ``troupe demo``."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import time
+from pathlib import Path
 
 from troupe.cli import non_negative_float, positive_int, seconds, unit_fraction
+
+log = logging.getLogger(__name__)
+
+#: What ``troupe generate --out`` writes, by the file's suffix.
+OUT_KINDS: dict[str, str] = {".npz": "choreography", ".mp4": "video with the music", ".html": "viewer",
+                             ".glb": "glTF", ".bvh": "BVH, one file per dancer"}
+
+
+def _out_file(text: str) -> str:
+    """argparse type of ``generate --out``: a name ending in one of :data:`OUT_KINDS`."""
+    if Path(text).suffix.lower() not in OUT_KINDS:
+        raise argparse.ArgumentTypeError(f"must end in {', '.join(OUT_KINDS)}, got {text!r}")
+    return text
+
+
+def output_files(out: str | Path, dancers: int, keep_npz: bool = False) -> list[Path]:
+    """Every file that :func:`write_dance` writes for ``out`` (checked before the dance is made)."""
+    out = Path(out)
+    files = [out]
+    if out.suffix.lower() == ".bvh":
+        from troupe.export.bvh import dancer_paths
+
+        files = dancer_paths(out, dancers)
+    if keep_npz and out.suffix.lower() != ".npz":
+        files.append(out.with_suffix(".npz"))
+    return files
+
+
+def write_dance(dance, out: str | Path, music: Path | None, *, keep_npz: bool = False, overwrite: bool = False,
+                progress: bool = True, title: str | None = None) -> list[Path]:
+    """Write ``dance`` (a Choreography) as ``out``'s suffix says (:data:`OUT_KINDS`), and with ``keep_npz``
+    the choreography .npz beside it (same stem); returns the files written. The one writer of
+    ``troupe generate`` and ``troupe demo``."""
+    out = Path(out)
+    suffix = out.suffix.lower()
+    written = []
+    if suffix == ".npz" or keep_npz:
+        npz = out if suffix == ".npz" else out.with_suffix(".npz")
+        log.info("writing %s", npz)
+        written.append(dance.save(npz, overwrite=overwrite))
+    if suffix == ".mp4":
+        from troupe.render import render_video
+
+        log.info("writing %s (%s)", out, OUT_KINDS[suffix])
+        written.append(render_video(dance.joints, out, fps=dance.fps, music_path=music, progress=progress,
+                                    overwrite=overwrite, title=title))
+    elif suffix == ".html":
+        from troupe.viewer import write_viewer
+
+        log.info("writing %s (%s)", out, OUT_KINDS[suffix])
+        written.append(write_viewer(dance.joints, out, dance.fps, music, title=title or out.stem,
+                                    overwrite=overwrite))
+    elif suffix in (".glb", ".bvh"):
+        from troupe.export import export
+
+        log.info("writing %s (%s)", out, OUT_KINDS[suffix])
+        written += export(dance, "gltf" if suffix == ".glb" else "bvh", out, overwrite=overwrite)
+    return written
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
     from troupe.fileio import check_output_path
-    from troupe.generate import DanceGenerator
     from troupe.start_positions import load_start_file
 
-    check_output_path(args.out, overwrite=args.overwrite)  # fail before the long work, not after
-    from troupe.keyframes import load_keyframes
-
+    for path in output_files(args.out, args.dancers, args.keep_npz):  # fail before the long work, not after
+        check_output_path(path, overwrite=args.overwrite)
     start = load_start_file(args.start, args.dancers) if args.start else None
-    keys = load_keyframes(args.keyframes, args.dancers) if args.keyframes else None
+    keys = None
+    if args.keyframes:
+        from troupe.keyframes import load_keyframes
+
+        keys = load_keyframes(args.keyframes, args.dancers)
     t0 = time.perf_counter()
+    log.info("loading the model %s", Path(args.checkpoint).name if args.checkpoint else "(the shipped one)")
+    from troupe.generate import DanceGenerator
+
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     dance = gen.generate(args.music, dancers=args.dancers, seed=args.seed, duration=args.duration,
                          formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
@@ -27,27 +93,25 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
                          sway=not args.no_sway, temperature=args.temperature,
                          unison=args.unison)
-    dance.save(args.out, overwrite=args.overwrite)
-    print(f"wrote {args.out}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
+    files = write_dance(dance, args.out, Path(args.music), keep_npz=args.keep_npz, overwrite=args.overwrite,
+                        progress=not args.quiet)
+    where = " and ".join(map(str, files)) if len(files) < 3 else f"{len(files)} files ({files[0]} ... {files[-1].name})"
+    print(f"wrote {where}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
 
 
 def cmd_demo(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
     from troupe.constants import MAX_MUSIC_SECONDS
     from troupe.data import music_synth
     from troupe.errors import TroupeError
     from troupe.fileio import check_output_path
-    from troupe.generate import DanceGenerator
-    from troupe.render import render_video
 
     if args.duration > MAX_MUSIC_SECONDS:
         raise TroupeError(f"--duration must be at most {MAX_MUSIC_SECONDS:g} s, got {args.duration:g}")
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    song, dance_path, video = out / "demo_song.wav", out / "demo.npz", out / "demo.mp4"
-    for path in (song, dance_path, video):
+    song, video = out / "demo_song.wav", out / "demo.mp4"
+    for path in (song, *output_files(video, args.dancers, keep_npz=True)):
         check_output_path(path, overwrite=args.overwrite)
     t0 = time.perf_counter()
     try:
@@ -56,12 +120,14 @@ def cmd_demo(args: argparse.Namespace) -> None:
         raise TroupeError(str(exc)) from None
     music_synth.write_wav(track, song)
     print(f"built-in track: {track.style}, {track.tempo_bpm:.0f} BPM, {args.duration:g} s -> {song}")
-    gen = DanceGenerator.from_checkpoint(args.checkpoint)
-    dance = gen.generate(song, dancers=args.dancers, seed=args.seed, progress=not args.quiet)
-    dance.save(dance_path, overwrite=args.overwrite)
-    render_video(dance.joints, video, fps=dance.fps, music_path=song, progress=not args.quiet,
-                 overwrite=args.overwrite, title=f"troupe: {args.dancers} dancers, {track.style}")
-    print(f"wrote {video} and {dance_path} in {time.perf_counter() - t0:.0f} s")
+    log.info("loading the model %s", Path(args.checkpoint).name if args.checkpoint else "(the shipped one)")
+    from troupe.generate import DanceGenerator
+
+    dance = DanceGenerator.from_checkpoint(args.checkpoint).generate(song, dancers=args.dancers, seed=args.seed,
+                                                                     progress=not args.quiet)
+    write_dance(dance, video, song, keep_npz=True, overwrite=args.overwrite, progress=not args.quiet,
+                title=f"troupe: {args.dancers} dancers, {track.style}")
+    print(f"wrote {video} and {video.with_suffix('.npz')} in {time.perf_counter() - t0:.0f} s")
 
 
 def _formation_list(text: str) -> list[str]:
@@ -89,7 +155,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("generate", help="generate a group dance for a music file")
     p.add_argument("music", metavar="MUSIC", help="audio file (wav, mp3, ogg, flac)")
     p.add_argument("--dancers", type=positive_int, required=True, help="number of dancers")
-    p.add_argument("--out", required=True, help="choreography file to write (.npz)")
+    p.add_argument("--out", required=True, type=_out_file, metavar="OUT.{npz,mp4,html,glb,bvh}",
+                   help="what to write, by its suffix: .npz the choreography (what render, view, export and evaluate "
+                        "read); .mp4 a video with the music; .html a page that plays it in 3D with the music; .glb "
+                        "glTF; .bvh one BVH file per dancer (OUT_00.bvh, ...)")
+    p.add_argument("--keep-npz", action="store_true",
+                   help="with .mp4, .html, .glb or .bvh: also write the choreography .npz beside it (same stem)")
     p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same dance")
     p.add_argument("--duration", type=seconds, help="seconds of music to dance to (default: all)")
@@ -128,7 +199,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-seconds", type=seconds, default=MAX_MUSIC_SECONDS,
                    help=f"refuse music longer than this without --duration (default {MAX_MUSIC_SECONDS:g})")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or stage messages")
     p.set_defaults(func=cmd_generate)
 
     from troupe.data.music_synth import STYLES

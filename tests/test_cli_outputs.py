@@ -1,0 +1,108 @@
+"""`troupe generate --out` by suffix, and the window --from / --duration of render, view, export
+and plot beats (issue #40, items 4 and 6)."""
+
+import base64
+import logging
+import re
+import subprocess
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+import soundfile as sf
+
+from troupe import plots
+from troupe.choreography import Choreography
+from troupe.cli import main
+from troupe.data import gdance, music_synth
+from troupe.data.feature_cache import cached_music_features
+
+from cli_helpers import assert_one_line_error, run_cli
+
+FPS = 30
+CLICKS_S = (0.2, 1.6)  # two clicks, not periodic, so a wrong offset cannot line up by chance
+
+
+@pytest.fixture(scope="module")
+def song(tmp_path_factory):
+    path = tmp_path_factory.mktemp("song") / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 3.0, seed=1), path)
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _shipped_model(monkeypatch):
+    monkeypatch.delenv("TROUPE_CHECKPOINT", raising=False)
+
+
+def _generate(song, out, *extra):
+    return main(["generate", str(song), "--dancers", "2", "--duration", "1", "--formation", "line", "--out", str(out),
+                 "--quiet", *extra])
+
+
+def _decode_audio(path, tmp_path):
+    """The audio of a video or an mp3 as mono float samples at 22050 Hz."""
+    wav = tmp_path / f"{path.name}.wav"
+    subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(path), "-vn", "-ac", "1",
+                    "-ar", "22050", str(wav)], check=True)
+    return sf.read(wav)[0]
+
+
+def _first_click_s(wave, sr=22050):
+    return np.flatnonzero(np.abs(wave) > 0.3 * np.abs(wave).max())[0] / sr
+
+
+# ----------------------------------------------------------------------------- generate --out
+@pytest.mark.parametrize("name", ["d.npz", "d.mp4", "d.html", "d.glb", "d.bvh"])
+def test_generate_writes_what_the_out_suffix_says(song, tmp_path, name):
+    out = tmp_path / name
+    assert _generate(song, out, "--keep-npz") == 0
+    dance = Choreography.load(tmp_path / "d.npz")  # --keep-npz: the choreography beside it, same stem
+    assert dance.num_dancers == 2 and dance.num_frames == FPS
+    if name.endswith(".mp4"):
+        probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(out)],
+                               capture_output=True, text=True).stderr
+        assert "Video: h264" in probe and "Audio: aac" in probe
+    elif name.endswith(".html"):
+        text = out.read_text()
+        assert '"frames":30' in text and "data:audio/mpeg;base64," in text
+    elif name.endswith(".glb"):
+        assert out.read_bytes()[:4] == b"glTF"
+    elif name.endswith(".bvh"):
+        assert not out.exists()
+        for i in range(2):
+            assert (tmp_path / f"d_{i:02d}.bvh").read_text().startswith("HIERARCHY")
+
+
+def test_generate_without_keep_npz_writes_only_the_video(song, tmp_path):
+    assert _generate(song, tmp_path / "d.mp4") == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.mp4"]
+
+
+def test_generate_announces_each_stage(song, tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="troupe")
+    assert _generate(song, tmp_path / "d.npz") == 0
+    said = " | ".join(r.getMessage() for r in caplog.records if r.name.startswith("troupe"))
+    for stage in ("loading the model", "reading the music song.wav", "generating 2 dancers x 1.0 s",
+                  "beat snap", "separating paths", "joint angles", "forward kinematics and foot locking",
+                  "separating bodies", "writing"):
+        assert stage in said, said
+
+
+def test_generate_refuses_other_suffixes_before_any_work(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["generate", "/no/such/song.wav", "--dancers", "2", "--out", "dance.mp3"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "must end in .npz, .mp4, .html, .glb, .bvh, got 'dance.mp3'" in err
+    assert_one_line_error(err)
+
+
+@pytest.mark.parametrize("out, existing", [("d.mp4", "d.mp4"), ("d.mp4", "d.npz"), ("d.bvh", "d_01.bvh")])
+def test_generate_checks_every_output_before_generating(tmp_path, capsys, out, existing):
+    (tmp_path / existing).write_text("mine")
+    # a checkpoint that does not exist: the refusal must come before the model is even loaded
+    code, _, err = run_cli(["generate", "/no/such/song.wav", "--dancers", "2", "--out", str(tmp_path / out),
+                            "--keep-npz", "--checkpoint", str(tmp_path / "none.ckpt")], capsys)
+    assert code == 2 and existing in err and "--overwrite" in err
+    assert_one_line_error(err)
+    assert (tmp_path / existing).read_text() == "mine"
