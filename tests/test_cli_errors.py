@@ -28,6 +28,7 @@ def _usage_error(argv, capsys) -> str:
     (["generate", "X", "--dancers", "2", "--out", "x.npz", "--duration", "-5"], "argument --duration"),
     (["generate", "X", "--dancers", "2"], "the following arguments are required: --out"),
     (["export", "d.npz", "--format", "fbx", "--out", "x.fbx"], "invalid choice: 'fbx'"),
+    (["render", "d.npz", "--out", "x.mp4", "--from", "-1"], "argument --from: must be 0 or more"),
 ])
 def test_argument_errors_are_one_line_naming_the_subcommands_help(capsys, argv, expect):
     line = _usage_error(argv, capsys)

@@ -106,3 +106,88 @@ def test_generate_checks_every_output_before_generating(tmp_path, capsys, out, e
     assert code == 2 and existing in err and "--overwrite" in err
     assert_one_line_error(err)
     assert (tmp_path / existing).read_text() == "mine"
+
+
+# ----------------------------------------------------------------------------- --from / --duration
+@pytest.fixture(scope="module")
+def dance(tmp_path_factory):
+    """A 3 s two-dancer dance whose every frame differs, with two clicks as its music."""
+    folder = tmp_path_factory.mktemp("window")
+    rng = np.random.default_rng(0)
+    poses = (0.2 * rng.standard_normal((2, 3 * FPS, 72))).astype(np.float32)
+    trans = np.tile(np.array([[[-0.8, 0.95, 0.0]], [[0.8, 0.95, 0.0]]], np.float32), (1, 3 * FPS, 1))
+    trans[..., 0] += np.linspace(0, 1, 3 * FPS, dtype=np.float32)
+    sr = 22050
+    wave = np.zeros(3 * sr, np.float32)
+    for t in CLICKS_S:
+        wave[int(t * sr):int(t * sr) + 200] = 0.8 * np.hanning(200)
+    sf.write(folder / "clicks.wav", wave, sr)
+    path = Choreography.from_smpl(poses, trans, fps=FPS, music=str(folder / "clicks.wav")).save(folder / "dance.npz")
+    return path, folder / "clicks.wav"
+
+
+def test_export_from_picks_the_window(dance, tmp_path, capsys):
+    path, _ = dance
+    whole = Choreography.load(path)
+    code, out, _ = run_cli(["export", str(path), "--format", "gdance", "--out", str(tmp_path / "w.pkl"),
+                            "--from", "1", "--duration", "1"], capsys)
+    assert code == 0 and "30 frames" in out
+    poses, trans, _ = gdance.read_motion(tmp_path / "w.pkl")
+    np.testing.assert_array_equal(poses, whole.smpl_poses[:, 30:60])
+    np.testing.assert_array_equal(trans, whole.root_trans[:, 30:60])
+    # without --duration: to the end
+    assert main(["export", str(path), "--format", "gdance", "--out", str(tmp_path / "e.pkl"), "--from", "2"]) == 0
+    np.testing.assert_array_equal(gdance.read_motion(tmp_path / "e.pkl")[0], whole.smpl_poses[:, 60:])
+
+
+def test_render_from_cuts_the_music_to_the_same_window(dance, tmp_path, capsys):
+    path, _ = dance
+    video = tmp_path / "w.mp4"
+    code, out, _ = run_cli(["render", str(path), "--out", str(video), "--from", "1", "--duration", "1",
+                            "--width", "64", "--height", "48", "--quiet"], capsys)
+    assert code == 0 and "1.0 s" in out
+    wave = _decode_audio(video, tmp_path)
+    assert abs(len(wave) / 22050 - 1.0) < 0.05
+    assert abs(_first_click_s(wave) - (CLICKS_S[1] - 1.0)) < 0.02  # the click at 1.6 s plays at 0.6 s
+
+
+def test_view_from_cuts_the_music_to_the_same_window(dance, tmp_path, capsys):
+    path, _ = dance
+    page = tmp_path / "w.html"
+    code, _, _ = run_cli(["view", str(path), "--out", str(page), "--from", "1", "--duration", "1"], capsys)
+    assert code == 0
+    text = page.read_text()
+    assert '"frames":30' in text
+    mp3 = tmp_path / "w.mp3"
+    mp3.write_bytes(base64.b64decode(re.search(r"data:audio/mpeg;base64,([A-Za-z0-9+/=]+)", text).group(1)))
+    assert abs(_first_click_s(_decode_audio(mp3, tmp_path)) - (CLICKS_S[1] - 1.0)) < 0.02
+
+
+def test_plot_beats_from_plots_the_window_at_its_own_times(dance, tmp_path, capsys, monkeypatch):
+    path, music = dance
+    seen = {}
+    figure = plots.beat_alignment_figure
+
+    def spy(joints, fps, beats, title=None, start_s=0.0):
+        seen.update(joints=np.array(joints), beats=np.array(beats), start_s=start_s)
+        return figure(joints, fps, beats, title, start_s=start_s)
+
+    monkeypatch.setattr(plots, "beat_alignment_figure", spy)
+    code, _, _ = run_cli(["plot", "beats", str(path), "--out", str(tmp_path / "b.png"), "--from", "1",
+                          "--duration", "1.5"], capsys)
+    assert code == 0 and (tmp_path / "b.png").is_file()
+    np.testing.assert_array_equal(seen["joints"], Choreography.load(path).joints[:, 30:75])
+    assert seen["start_s"] == 1.0
+    np.testing.assert_array_equal(seen["beats"], cached_music_features(music, fps=FPS).beat_frames - 30)
+
+
+@pytest.mark.parametrize("command, extra, name", [(["render"], [], "x.mp4"), (["view"], [], "x.html"),
+                                                  (["export"], ["--format", "gdance"], "x.pkl"),
+                                                  (["plot", "beats"], [], "x.png")])
+def test_from_past_the_end_is_one_line(dance, tmp_path, capsys, command, extra, name):
+    path, _ = dance
+    out = tmp_path / name
+    code, _, err = run_cli([*command, str(path), *extra, "--out", str(out), "--from", "3"], capsys)
+    assert code == 2 and "--from 3 s is past the end of the dance (3.00 s)" in err
+    assert_one_line_error(err)
+    assert not out.exists()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from troupe.cli import positive_int, seconds
+from troupe.cli import non_negative_float, positive_int, seconds
 from troupe.errors import TroupeError
 
 
@@ -55,28 +55,45 @@ def _music_choice(args: argparse.Namespace, default: Path | None) -> Path | None
     return Path(args.music) if args.music else default
 
 
-def _crop(joints, fps: int, duration: float | None):
-    return joints if not duration else joints[:, : max(1, int(round(duration * fps)))]
+def load_window(args: argparse.Namespace):
+    """The dance INPUT (:func:`load_dance`) cut to the window ``--from`` and ``--duration`` pick,
+    [from, from + duration), in whole frames -> (Choreography, music Path or None, display name, the
+    window's start in seconds: where its frame 0 is in the music)."""
+    chor, music, name = load_dance(args.input, args.sequence, args.split)
+    start = int(round(args.start * chor.fps))
+    if start >= chor.num_frames:
+        raise TroupeError(f"--from {args.start:g} s is past the end of the dance ({chor.num_frames / chor.fps:.2f} s)")
+    stop = start + max(1, int(round(args.duration * chor.fps))) if args.duration else chor.num_frames
+    if start > 0 or stop < chor.num_frames:
+        window = slice(start, stop)
+        chor = type(chor)(chor.smpl_poses[:, window], chor.root_trans[:, window], chor.joints[:, window],
+                          chor.fps, chor.meta)
+    return chor, music, name, start / chor.fps
 
 
 def _add_input(p: argparse.ArgumentParser) -> None:
+    """INPUT, the sequence to take from a dataset, and the window ``--from`` / ``--duration``."""
     p.add_argument("input", metavar="INPUT",
                    help="a choreography .npz, an AIOZ-GDance motion .pkl, or a dataset folder")
     p.add_argument("--sequence", help="with a dataset folder: the sequence to use (default: first of --split)")
     p.add_argument("--split", default="test", choices=("train", "val", "test"),
                    help="with a dataset folder: the split whose first sequence is used (default test)")
+    p.add_argument("--from", dest="start", type=non_negative_float, default=0.0, metavar="SECONDS",
+                   help="start this far into the dance, the music cut to match (default 0)")
+    p.add_argument("--duration", type=seconds, metavar="SECONDS",
+                   help="only SECONDS of the dance from --from (default: to its end)")
 
 
 # ----------------------------------------------------------------------------- render / view
 def cmd_render(args: argparse.Namespace) -> None:
     from troupe.render import render_video
 
-    chor, music, _ = load_dance(args.input, args.sequence, args.split)
-    joints = _crop(chor.joints, chor.fps, args.duration)
+    chor, music, _, start = load_window(args)
+    joints = chor.joints
     music = _music_choice(args, music)
     out = render_video(joints, args.out, fps=chor.fps, music_path=music, camera=args.camera, width=args.width,
                        height=args.height, title=args.title, progress=not args.quiet, overwrite=args.overwrite,
-                       numbers=args.numbers)
+                       music_start=start, numbers=args.numbers)
     print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / chor.fps:.1f} s, "
           f"{'music ' + music.name if music else 'no music'})")
 
@@ -84,10 +101,11 @@ def cmd_render(args: argparse.Namespace) -> None:
 def cmd_view(args: argparse.Namespace) -> None:
     from troupe.viewer import write_viewer
 
-    chor, music, name = load_dance(args.input, args.sequence, args.split)
-    joints = _crop(chor.joints, chor.fps, args.duration)
+    chor, music, name, start = load_window(args)
+    joints = chor.joints
     music = _music_choice(args, music)
-    out = write_viewer(joints, args.out, chor.fps, music, title=args.title or name, overwrite=args.overwrite)
+    out = write_viewer(joints, args.out, chor.fps, music, title=args.title or name, overwrite=args.overwrite,
+                       music_start=start)
     print(f"wrote {out} ({joints.shape[0]} dancers, {joints.shape[1] / chor.fps:.1f} s, "
           f"{out.stat().st_size / 1e6:.1f} MB, {'music ' + music.name if music else 'no music'})")
 
@@ -96,11 +114,7 @@ def cmd_view(args: argparse.Namespace) -> None:
 def cmd_export(args: argparse.Namespace) -> None:
     from troupe.export import export
 
-    chor, _, _ = load_dance(args.input, args.sequence, args.split)
-    if args.duration:
-        frames = max(1, int(round(args.duration * chor.fps)))
-        chor = type(chor)(chor.smpl_poses[:, :frames], chor.root_trans[:, :frames], chor.joints[:, :frames],
-                          chor.fps, chor.meta)
+    chor, _, _, _ = load_window(args)
     paths = export(chor, args.format, args.out, overwrite=args.overwrite, one_file=args.one_file,
                    units=args.units or "cm")
     where = paths[0] if len(paths) == 1 else f"{len(paths)} files ({paths[0]} ... {paths[-1].name})"
@@ -188,19 +202,20 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
     from troupe import plots
     from troupe.data.feature_cache import cached_music_features
 
-    chor, music, name = load_dance(args.input, args.sequence, args.split)
+    chor, music, name, start = load_window(args)
     music = Path(args.music) if args.music else music
     if music is None:
         raise TroupeError("no music known for this dance; pass --music")
     if not music.is_file():
         raise TroupeError(f"music file {music} not found")
-    joints = _crop(chor.joints, chor.fps, args.duration)
+    joints = chor.joints
     if args.dancer is not None:
         if not 0 <= args.dancer < chor.num_dancers:
             raise TroupeError(f"--dancer must be in 0..{chor.num_dancers - 1}, got {args.dancer}")
         joints = joints[args.dancer : args.dancer + 1]
-    beats = cached_music_features(music, fps=chor.fps).beat_frames
-    fig = plots.beat_alignment_figure(joints, chor.fps, beats, args.title)
+    first = int(round(start * chor.fps))  # the window's beats, counted from its first frame
+    beats = cached_music_features(music, fps=chor.fps).beat_frames - first
+    fig = plots.beat_alignment_figure(joints, chor.fps, beats, args.title, start_s=start)
     print(f"wrote {plots.save_png(fig, args.out, args.overwrite)} ({name}, {joints.shape[0]} dancers)")
 
 
@@ -215,7 +230,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     render.add_argument("--out", required=True, help="video file to write (.mp4)")
     render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
     render.add_argument("--no-music", action="store_true", help="write a silent video")
-    render.add_argument("--duration", type=seconds, help="render only the first SECONDS")
     render.add_argument("--camera", default="front", choices=CAMERA_NAMES,
                         help="front, top, or orbit (circles the group over the clip); default front")
     render.add_argument("--width", type=positive_int, default=960, help="pixels, even (default 960)")
@@ -234,7 +248,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                              "--one-file the .bvh file; gltf: FILE.glb; gdance: FILE.pkl")
     export.add_argument("--one-file", action="store_true", help="bvh: all dancers in one file, one hierarchy (ROOT group)")
     export.add_argument("--units", choices=("cm", "m"), help="bvh: length unit (default cm)")
-    export.add_argument("--duration", type=seconds, help="export only the first SECONDS")
     export.add_argument("--overwrite", action="store_true", help="replace existing files")
     export.set_defaults(func=cmd_export)
 
@@ -243,7 +256,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--out", required=True, help="page to write (.html)")
     view.add_argument("--music", help="audio to embed (default: the dance's own music, if known)")
     view.add_argument("--no-music", action="store_true", help="no audio; the page keeps its own clock")
-    view.add_argument("--duration", type=seconds, help="only the first SECONDS")
     view.add_argument("--title", help="heading of the page (default: the input's name)")
     view.add_argument("--overwrite", action="store_true", help="replace an existing page")
     view.set_defaults(func=cmd_view)
@@ -266,7 +278,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_input(beats)
     beats.add_argument("--music", help="the music (default: the dance's own, if known)")
     beats.add_argument("--dancer", type=int, help="one dancer's index (default: the mean over all dancers)")
-    beats.add_argument("--duration", type=seconds, help="only the first SECONDS")
     for p, func in ((phase, cmd_plot_phase), (curves, cmd_plot_curves), (beats, cmd_plot_beats)):
         p.add_argument("--out", required=True, help="image to write (.png)")
         p.add_argument("--title", help="figure title")

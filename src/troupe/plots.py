@@ -255,24 +255,28 @@ def motion_beats(speed: np.ndarray) -> np.ndarray:
     return argrelextrema(np.asarray(speed), np.less)[0]
 
 
-def beat_alignment_figure(joints: np.ndarray, fps: int, music_beats: np.ndarray, title: str | None = None) -> Figure:
+def beat_alignment_figure(joints: np.ndarray, fps: int, music_beats: np.ndarray, title: str | None = None,
+                          start_s: float = 0.0) -> Figure:
     """Joint speed over time with motion beats (its local minima) and the music's beats
-    ``music_beats`` (frame indices) as vertical lines."""
+    ``music_beats`` (frame indices of ``joints``) as vertical lines; the time axis starts at ``start_s``
+    (where frame 0 is in the music)."""
     speed = joint_speed(joints, fps)
     beats = motion_beats(speed)
-    t = np.arange(len(speed)) / fps
+    t = start_s + np.arange(len(speed)) / fps
     seconds = len(speed) / fps
     fig = Figure(figsize=(min(24.0, max(8.0, 0.6 * seconds)), 3.6))
     ax = fig.add_subplot()
     music_beats = np.asarray(music_beats, dtype=np.int64)
     music_beats = music_beats[(music_beats >= 0) & (music_beats < len(speed))]
     for k, b in enumerate(music_beats):
-        ax.axvline(b / fps, color="#9a948a", lw=0.9, ls="--", label="music beat" if k == 0 else None, zorder=1)
+        ax.axvline(start_s + b / fps, color="#9a948a", lw=0.9, ls="--", label="music beat" if k == 0 else None,
+                   zorder=1)
     ax.plot(t, speed, color="#1f77b4", lw=1.4, label="mean joint speed", zorder=2)
-    ax.plot(beats / fps, speed[beats], "o", color="#d62728", ms=4, label="motion beat (speed minimum)", zorder=3)
+    ax.plot(start_s + beats / fps, speed[beats], "o", color="#d62728", ms=4, label="motion beat (speed minimum)",
+            zorder=3)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("joint speed (m/s)")
-    ax.set_xlim(0, max(seconds, 1.0 / fps))
+    ax.set_xlim(start_s, start_s + max(seconds, 1.0 / fps))
     ax.set_title(title or f"Beat alignment: {len(beats)} motion beats, {len(music_beats)} music beats")
     ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)

@@ -330,11 +330,11 @@ def _encode(scene: _Scene, joints: np.ndarray, cameras: list[Camera], path: Path
         raise TroupeError(f"ffmpeg did not write a readable H.264 video to {path.name}")
 
 
-def _mux_music(video: Path, music: Path, out: Path, duration: float) -> None:
-    """Copy ``video``'s stream and ``music`` as AAC into ``out``, both from time 0,
-    cut to ``duration`` seconds (the video's length)."""
+def _mux_music(video: Path, music: Path, out: Path, duration: float, start: float = 0.0) -> None:
+    """Copy ``video``'s stream and ``music`` as AAC into ``out``, the video from time 0 and the music
+    from ``start`` seconds, cut to ``duration`` seconds (the video's length)."""
     cmd = [
-        imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(video), "-i", str(music),
+        imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(video), "-ss", f"{start:.6f}", "-i", str(music),
         "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "192k",
         "-t", f"{duration:.6f}", "-movflags", "+faststart", str(out),
     ]
@@ -384,6 +384,7 @@ def render_video(
     progress: bool = True,
     overwrite: bool = True,
     on_progress: Callable[[float], None] | None = None,
+    music_start: float = 0.0,
     numbers: bool = False,
 ) -> Path:
     """Render a group dance to an mp4 (H.264, yuv420p) with all dancers in one scene.
@@ -394,6 +395,7 @@ def render_video(
         fps: frames per second of ``joints`` and the video.
         music_path: audio to mux in as AAC, starting at frame 0 and cut to the video's
             length (T / fps seconds); None for a silent video.
+        music_start: where in the music frame 0 is, seconds (the music plays from there).
         width, height: even image size, pixels.
         camera: one of :data:`CAMERA_NAMES` (see the module docstring).
         title: text drawn in the top-left corner.
@@ -423,5 +425,5 @@ def render_video(
             with tempfile.TemporaryDirectory(prefix="troupe-render-") as tmp_dir:
                 video = Path(tmp_dir) / "video.mp4"
                 _encode(scene, joints, cameras, video, fps, progress, on_progress)
-                _mux_music(video, music, tmp, joints.shape[1] / fps)
+                _mux_music(video, music, tmp, joints.shape[1] / fps, music_start)
     return Path(out_path)

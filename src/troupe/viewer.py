@@ -64,11 +64,12 @@ def decode_motion(payload: dict, num_dancers: int, num_frames: int) -> np.ndarra
     return (q.transpose(1, 0, 2, 3) * payload["scale"] + np.asarray(payload["origin"]))
 
 
-def _audio_data_url(music: Path, duration: float) -> str:
-    """``music`` transcoded to MP3, cut to ``duration`` seconds, as a data: URL."""
+def _audio_data_url(music: Path, duration: float, start: float = 0.0) -> str:
+    """``music`` from ``start`` seconds transcoded to MP3, cut to ``duration`` seconds, as a data: URL."""
     with tempfile.TemporaryDirectory(prefix="troupe-view-") as tmp:
         mp3 = Path(tmp) / "music.mp3"
-        cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(music), "-vn", "-t", f"{duration:.6f}",
+        cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-ss", f"{start:.6f}", "-i", str(music), "-vn",
+               "-t", f"{duration:.6f}",
                "-c:a", "libmp3lame", "-b:a", _AUDIO_BITRATE, str(mp3)]
         res = subprocess.run(cmd, capture_output=True, text=True, errors="replace")
         if res.returncode != 0 or not mp3.is_file():
@@ -114,10 +115,11 @@ def page_html(joints: np.ndarray, fps: int, audio_url: str | None = None, title:
 
 def write_viewer(joints: np.ndarray, out_path: str | os.PathLike, fps: int = 30,
                  music_path: str | os.PathLike | None = None, *, title: str | None = None,
-                 overwrite: bool = True) -> Path:
+                 overwrite: bool = True, music_start: float = 0.0) -> Path:
     """Write the self-contained HTML viewer of ``joints`` (n, t, 24, 3) metres to ``out_path``.
 
-    ``music_path``: audio to embed (any format ffmpeg reads), cut to t / fps seconds.
+    ``music_path``: audio to embed (any format ffmpeg reads), from ``music_start`` seconds (the
+    time of the first frame in the music) cut to t / fps seconds.
     Written atomically; TroupeError for bad input."""
     joints = render.check_joints(joints)
     if not isinstance(fps, int) or fps < 1:
@@ -127,7 +129,7 @@ def write_viewer(joints: np.ndarray, out_path: str | os.PathLike, fps: int = 30,
     if out.suffix.lower() not in (".html", ".htm"):
         raise TroupeError(f"the viewer is an HTML page; give a name ending in .html, not {out}")
     check_output_path(out, overwrite)  # fail before the transcoding
-    audio_url = None if music is None else _audio_data_url(music, joints.shape[1] / fps)
+    audio_url = None if music is None else _audio_data_url(music, joints.shape[1] / fps, music_start)
     html = page_html(joints, fps, audio_url, title)
     with atomic_path(out, overwrite) as tmp:
         tmp.write_text(html, encoding="utf-8")
