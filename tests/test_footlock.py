@@ -88,6 +88,26 @@ def test_the_joints_foot_lock_returns_are_the_forward_kinematics_of_its_result()
     np.testing.assert_allclose(free_joints, skeleton.smpl_to_joints(poses, root), atol=1e-6)
 
 
+def test_contacts_found_from_the_joints_need_no_second_forward_kinematics():
+    """foot_lock(contact=f) gives f the input's joints from its own forward kinematics pass (what
+    troupe.generate uses): the same result, bit for bit, as the contacts computed beforehand."""
+    poses, root = sliding_body(n=2, t=40)
+    predicted = np.zeros((2, 40, 4), np.float32)
+    predicted[:, 5:25] = 1.0
+    seen = []
+
+    def contacts_of(joints):
+        seen.append(joints.copy())
+        return detect_contacts(predicted, joints, 30)
+
+    given = foot_lock(poses, root, detect_contacts(predicted, skeleton.smpl_to_joints(poses, root), 30),
+                      with_joints=True)
+    found = foot_lock(poses, root, contacts_of, with_joints=True)
+    np.testing.assert_array_equal(seen[0], skeleton.smpl_to_joints(poses, root))
+    for a, b in zip(given, found):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_blend_weights_ease_in_and_out():
     contact = np.zeros((1, 40), bool)
     contact[0, 15:25] = True

@@ -215,7 +215,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
 
     Args:
         smpl_poses: (n, t, 72) axis-angle; root_trans: (n, t, 3) metres.
-        contact: per-leg contact (n, t, 2) bool (see :func:`leg_contacts`).
+        contact: per-leg contact (n, t, 2) bool (see :func:`leg_contacts`), or a function of the input's
+            world joints (n, t, 24, 3) that returns it (:func:`detect_contacts`), so that contacts found
+            from the joints take no forward kinematics pass of their own.
         leash: metres; a held ankle is kept within this horizontal distance of its own position
             (None: held exactly, however far the body travels).
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
@@ -231,6 +233,8 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     rot = skeleton.axis_angle_to_matrix(torch.from_numpy(poses).reshape(n, t, skeleton.NUM_JOINTS, 3))
     with torch.no_grad():
         joints, glob = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
+    if callable(contact):
+        contact = contact(joints.numpy())
     ankle_idx = [leg[2] for leg in LEGS]
     ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
     flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),

@@ -202,11 +202,14 @@ class DanceGenerator:
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
             p, r = np.asarray(poses[part]), root[part]
-            j = skeleton.smpl_to_joints(p, r)
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
-                p, r, j = footlock.foot_lock(p, r, footlock.detect_contacts(np.asarray(contacts[part]), j, self.cfg.fps),
-                                             with_joints=True)
+                # one forward kinematics pass: the contacts are found from the joints foot_lock computes
+                p, r, j = footlock.foot_lock(
+                    p, r, lambda joints: footlock.detect_contacts(np.asarray(contacts[part]), joints, self.cfg.fps),
+                    with_joints=True)
                 poses[part], root[part] = p, r
+            else:
+                j = skeleton.smpl_to_joints(p, r)
             joints[part] = j
             spill.release(poses, joints, contacts)
         log.info("separating bodies that touch")
