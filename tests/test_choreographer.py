@@ -194,3 +194,14 @@ def test_dancers_stay_apart_and_on_the_floor(index):
     d = np.linalg.norm(xz[:, None] - xz[None], axis=-1)
     d[np.arange(len(xz)), np.arange(len(xz))] = np.inf
     assert d.min() > 0.6
+
+
+def test_the_move_table_in_the_docs_is_the_vocabulary():
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    text = (docs / "moves.md").read_text()
+    assert move_sheet.move_table() in text  # regenerate with python -m troupe.data.move_sheet docs/images/moves.png
+    assert (docs / "images" / "moves.png").is_file()
+    for name in mv.MOVE_NAMES:
+        assert f"| `{name}` |" in text

@@ -2,7 +2,9 @@
 
 :func:`dance_move` realises one move of :mod:`troupe.data.moves` for a lone dancer on a
 steady beat (a groove before and after it); :func:`contact_sheet` draws a few frames of
-every move from the front and the side, the figure behind ``docs/images/moves.png``.
+every move from the front and the side, the figure behind ``docs/images/moves.png``;
+:func:`move_table` writes the vocabulary's table in ``docs/moves.md``. Both are made by
+``python -m troupe.data.move_sheet docs/images/moves.png``, which prints the table.
 """
 
 from __future__ import annotations
@@ -53,33 +55,57 @@ def draw_figure(ax, joints: np.ndarray, view: str, offset: float = 0.0, alpha: f
     ax.plot([h[15] + offset], [joints[15, 1]], "o", color="#333333", ms=4, alpha=alpha)
 
 
-def contact_sheet(move_list: tuple[mv.Move, ...] = mv.MOVES, frames_per_move: int = 5) -> Figure:
-    """A figure with one row per move: ``frames_per_move`` frames over the move's counts, from
-    the front (left panel) and the side (right panel), the floor at y = 0."""
-    fig = Figure(figsize=(14, 1.45 * len(move_list)), dpi=80)
-    axes = fig.subplots(len(move_list), 2, squeeze=False)
-    step = 0.9
-    for row, move in enumerate(move_list):
+def contact_sheet(move_list: tuple[mv.Move, ...] = mv.MOVES, frames_per_move: int = 6, columns: int = 2) -> Figure:
+    """A figure of every move in ``move_list``: ``frames_per_move`` frames evenly over the move's
+    counts (between the counts, where knees and arms are on their way), from the front (the dancer's left on the right) and from the side (facing right),
+    ``columns`` moves a row, the floor at y = 0."""
+    rows = int(np.ceil(len(move_list) / columns))
+    fig = Figure(figsize=(8.0 * columns, 1.55 * rows), dpi=72)
+    axes = fig.subplots(rows, 2 * columns, squeeze=False)
+    step = 1.1
+    for k in range(rows * columns):
+        row, col = divmod(k, columns)
+        pair = axes[row, 2 * col:2 * col + 2]
+        for ax in pair:
+            ax.set_axis_off()
+        if k >= len(move_list):
+            continue
+        move = move_list[k]
         poses, trans, _, clock = dance_move(move)
         joints = skeleton.smpl_to_joints(poses, trans)
-        counts = np.linspace(LEAD_COUNTS, LEAD_COUNTS + move.counts, frames_per_move)
+        counts = LEAD_COUNTS + (np.arange(frames_per_move) + 0.5) * move.counts / frames_per_move
         frames = np.clip(np.round(clock.time(counts) * FPS).astype(int), 0, len(joints) - 1)
-        for col, view in enumerate(("front", "side")):
-            ax = axes[row, col]
-            for k, f in enumerate(frames):
+        centre = joints[frames][:, 0].mean(0)
+        for ax, view in zip(pair, ("front", "side")):
+            for i, f in enumerate(frames):
                 pose = joints[f].copy()
-                centre = np.mean(joints[frames][:, 0], axis=0)
                 pose[:, [0, 2]] -= centre[[0, 2]]
-                draw_figure(ax, pose, view, offset=k * step * 1.6)
-            ax.axhline(0.0, color="#999999", lw=0.8)
-            ax.set_xlim(-0.9, (frames_per_move - 1) * step * 1.6 + 0.9)
-            ax.set_ylim(-0.05, 2.05)
+                draw_figure(ax, pose, view, offset=i * step)
+            ax.plot([-0.7, (frames_per_move - 1) * step + 0.7], [0, 0], color="#999999", lw=0.8)
+            ax.set_xlim(-0.7, (frames_per_move - 1) * step + 0.7)
+            ax.set_ylim(-0.05, 2.0)
             ax.set_aspect("equal")
-            ax.set_xticks([])
-            ax.set_yticks([])
-            for spine in ax.spines.values():
-                spine.set_visible(False)
-            label = f"{move.name}  ({move.counts} counts; {', '.join(move.styles[:3])})" if col == 0 else "side"
-            ax.set_title(label, fontsize=8, loc="left")
-    fig.subplots_adjust(left=0.01, right=0.99, top=0.99, bottom=0.005, hspace=0.35, wspace=0.03)
+        styles = ", ".join(move.styles[:3]) + (", ..." if len(move.styles) > 3 else "")
+        pair[0].set_title(f"{move.name}: {move.counts} counts ({styles})", fontsize=9, loc="left")
+        pair[1].set_title("side", fontsize=8, loc="left", color="#666666")
+    fig.subplots_adjust(left=0.005, right=0.995, top=0.985, bottom=0.005, hspace=0.3, wspace=0.02)
     return fig
+
+
+def move_table(move_list: tuple[mv.Move, ...] = mv.MOVES) -> str:
+    """The vocabulary as a markdown table: name, styles, counts, energy and what it exercises."""
+    energy = ("calm", "medium", "big")
+    lines = ["| move | styles | counts | energy | what it exercises |", "|---|---|---|---|---|"]
+    for m in move_list:
+        extra = [word for flag, word in ((m.airborne, "airborne"), (m.turning, "turns"),
+                                         (m.travel > 0.45, f"travels {m.travel:.1f} m")) if flag]
+        lines.append(f"| `{m.name}` | {', '.join(m.styles)} | {m.counts} | {energy[m.energy]} | {m.exercises}"
+                     + (f" ({'; '.join(extra)})" if extra else "") + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    import sys
+
+    contact_sheet().savefig(sys.argv[1] if len(sys.argv) > 1 else "moves.png")
+    print(move_table(), end="")
