@@ -77,6 +77,7 @@ def test_generate_writes_what_the_out_suffix_says(song, tmp_path, name):
 def test_generate_without_keep_npz_writes_only_the_video(song, tmp_path):
     assert _generate(song, tmp_path / "d.mp4") == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.mp4"]
+    assert (tmp_path / "d.mp4").read_bytes()[4:8] == b"ftyp"  # an MP4, not an .npz under that name
 
 
 def test_generate_announces_each_stage(song, tmp_path, caplog):
