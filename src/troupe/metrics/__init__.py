@@ -3,7 +3,9 @@
 Per dancer: kinetic and geometric features (FID_k, FID_g, Div_k, Div_g), beat alignment (FACT,
 Bailando, GCD's MMC), PFC, foot skate. Per group: GMR, GMC, TIF. Joint positions from SMPL parameters come
 from :func:`troupe.skeleton.smpl_to_joints`. Every function is pure: inputs are never modified.
-Each module's docstring gives the exact definition and every choice made.
+Each module's docstring gives the exact definition and every choice made. Beside the field's metrics,
+:mod:`troupe.metrics.motion` has the statistics a choreographer looks at (planted-foot skate, steps,
+turns, knees, flight, travel) with the definitions the project's issues measure by.
 """
 
 from troupe.metrics.beat import beat_align_bailando, beat_align_fact, beat_align_gcd
