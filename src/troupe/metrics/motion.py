@@ -42,19 +42,25 @@ def planted(joints: np.ndarray) -> np.ndarray:
     return low & still
 
 
-def count_steps(height: np.ndarray) -> int:
-    """Steps in one ankle's height above its floor (t,) m: rises past 4 cm after >= 3 frames under 2 cm."""
-    steps, down, run = 0, False, 0
-    for h in height:
+def step_frames(height: np.ndarray) -> list[int]:
+    """Frames at which one ankle, height above its floor (t,) m, steps: it rises past 4 cm after at
+    least 3 frames under 2 cm."""
+    frames, down, run = [], False, 0
+    for f, h in enumerate(height):
         if h < 0.02:
             run += 1
             down = down or run >= 3
         elif h > 0.04 and down:
-            steps += 1
+            frames.append(f)
             down, run = False, 0
         else:
             run = 0
-    return steps
+    return frames
+
+
+def count_steps(height: np.ndarray) -> int:
+    """How many steps one ankle's height above its floor (t,) m takes (:func:`step_frames`)."""
+    return len(step_frames(height))
 
 
 def knee_flexion(joints: np.ndarray) -> np.ndarray:
