@@ -130,5 +130,6 @@ def test_generation_snaps_and_sways_by_default_and_both_can_be_turned_off(tiny_c
     for d in (snapped, swayed):
         assert d.joints.shape == plain.joints.shape and np.isfinite(d.joints).all()
         assert not np.allclose(d.joints, plain.joints)
-    # snapping re-times the dance, it does not move where it starts
-    assert np.allclose(snapped.root_trans[:, 0], plain.root_trans[:, 0], atol=1e-4)
+    # snapping re-times the dance, it does not move where on the floor it starts (foot locking,
+    # after snapping, may set the first frame's root height differently for re-timed contacts)
+    assert np.allclose(snapped.root_trans[:, 0, [0, 2]], plain.root_trans[:, 0, [0, 2]], atol=1e-4)

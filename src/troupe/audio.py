@@ -10,6 +10,10 @@ per motion frame. The audio is resampled to ``fps * HOP_LENGTH`` Hz so that one
 librosa hop of :data:`HOP_LENGTH` samples is exactly one motion frame (15360 Hz
 at 30 fps). The row layout lives only here, in :data:`FEATURE_LAYOUT`; use
 :data:`FEATURE_SLICES` and :data:`FEATURE_DIM` instead of numbers.
+
+Beats come from :mod:`troupe.beat_tracker` (a fine onset envelope, not the feature frames): the
+features keep them as float seconds (:attr:`MusicFeatures.beat_times`) and mark each one's
+nearest frame in the ``beats`` column (:attr:`MusicFeatures.beat_frames`).
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ import librosa
 import numpy as np
 import soundfile as sf
 
-from troupe.constants import FPS, MAX_MUSIC_SECONDS, MIN_SAMPLE_RATE
+from troupe import beat_tracker
+from troupe.constants import FPS, MAX_MUSIC_SECONDS, MIN_MUSIC_SECONDS, MIN_SAMPLE_RATE
 from troupe.errors import TroupeError
 
 #: Audio samples per motion frame; the feature sample rate is ``fps * HOP_LENGTH``.
@@ -38,7 +43,7 @@ FEATURE_LAYOUT: tuple[tuple[str, int], ...] = (
     ("mfcc", 20),  # mel-frequency cepstral coefficients
     ("chroma_cens", 12),  # chroma energy normalised statistics, one per pitch class
     ("onset_peaks", 1),  # 1.0 on frames where an onset is detected, else 0.0
-    ("beats", 1),  # 1.0 on beat frames, else 0.0
+    ("beats", 1),  # 1.0 on the frame nearest each beat of troupe.beat_tracker, else 0.0
 )
 
 
@@ -70,10 +75,13 @@ class MusicFeatures:
 
     Attributes:
         features: float32 (T, FEATURE_DIM); columns as in :data:`FEATURE_SLICES`.
-        beat_frames: int64 (B,) increasing motion-frame indices of the beats, all in [0, T).
+        beat_frames: int64 (B,) increasing motion-frame indices of the beats, all in [0, T): the
+            frame nearest each of ``beat_times`` (one each).
         fps: motion frames per second.
         tempo_bpm: estimated tempo in beats per minute (0.0 when no beat is found).
         duration_s: duration of the input audio in seconds.
+        beat_times: float64 (B,) the beats in seconds, to a fraction of a frame; left out (None),
+            ``beat_frames / fps``.
     """
 
     features: np.ndarray
@@ -81,11 +89,22 @@ class MusicFeatures:
     fps: int
     tempo_bpm: float
     duration_s: float
+    beat_times: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.beat_times is None:
+            object.__setattr__(self, "beat_times", np.asarray(self.beat_frames, dtype=np.float64) / self.fps)
 
     @property
     def num_frames(self) -> int:
         """Number of motion frames T (rows of ``features``)."""
         return int(self.features.shape[0])
+
+    @property
+    def beat_positions(self) -> np.ndarray:
+        """The beats in frames, float64 (B,) with their fractions (``beat_times * fps``): what beat
+        snapping aligns the dance to."""
+        return self.beat_times * self.fps
 
 
 def feature_sample_rate(fps: int = FPS) -> int:
@@ -265,8 +284,8 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
     The wave is resampled to ``fps * HOP_LENGTH`` Hz if needed, so one hop is one
     frame. librosa's centred frames number 1 + n // HOP_LENGTH, never fewer than
     T = :func:`frame_count` (``round(duration_s * fps)``), and every block is cut
-    to its first T frames. The onset envelope is computed once and reused for the
-    onset peaks and the beat tracker; beats are searched within those T frames.
+    to its first T frames. Beats are tracked on the feature-rate wave by
+    :func:`troupe.beat_tracker.track_beats`; those whose nearest frame is in [0, T) are kept.
 
     Args:
         wave: float (N,) mono samples.
@@ -277,8 +296,8 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
         MusicFeatures with features float32 (T, FEATURE_DIM).
 
     Raises:
-        TroupeError if ``wave`` is not 1-D, holds NaN/inf, is shorter than one
-        frame, or ``sr``/``fps`` is not a positive integer.
+        TroupeError if ``wave`` is not 1-D, holds NaN/inf, lasts less than
+        MIN_MUSIC_SECONDS, or ``sr``/``fps`` is not a positive integer.
     """
     y = np.asarray(wave, dtype=np.float32)
     if y.ndim != 1:
@@ -290,8 +309,8 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
         raise TroupeError("audio holds NaN or infinite samples")
     num_frames = frame_count(y.shape[0], int(sr), int(fps))
     duration_s = y.shape[0] / sr
-    if num_frames < 1:
-        raise TroupeError(f"audio lasts {duration_s:.4f} s, shorter than one frame at {fps} fps")
+    if duration_s < MIN_MUSIC_SECONDS:
+        raise TroupeError(f"the music lasts {duration_s:.2f} s; give at least {MIN_MUSIC_SECONDS:g} s of music")
 
     feat_sr = feature_sample_rate(int(fps))
     if sr != feat_sr:
@@ -305,21 +324,23 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
         warnings.filterwarnings("ignore", message=r"n_fft=\d+ is too large", category=UserWarning)
         chroma = librosa.feature.chroma_cens(y=y, sr=feat_sr, hop_length=HOP_LENGTH, n_chroma=_BLOCK["chroma_cens"])
     peaks = librosa.onset.onset_detect(onset_envelope=envelope, sr=feat_sr, hop_length=HOP_LENGTH)
-    tempo, beats = librosa.beat.beat_track(onset_envelope=envelope, sr=feat_sr, hop_length=HOP_LENGTH)
+    beats = beat_tracker.track_beats(y, feat_sr)
+    nearest = np.floor(beats.times_s * fps + 0.5).astype(np.int64)
+    beat_frames, beat_times = nearest[nearest < num_frames], beats.times_s[nearest < num_frames]
 
     features = np.zeros((num_frames, FEATURE_DIM), dtype=np.float32)
     features[:, FEATURE_SLICES["onset_envelope"]] = envelope[:, None]
     features[:, FEATURE_SLICES["mfcc"]] = mfcc.T
     features[:, FEATURE_SLICES["chroma_cens"]] = chroma[:, :num_frames].T
     features[peaks, FEATURE_SLICES["onset_peaks"]] = 1.0
-    beat_frames = np.asarray(beats, dtype=np.int64)
     features[beat_frames, FEATURE_SLICES["beats"]] = 1.0
     return MusicFeatures(
         features=features,
         beat_frames=beat_frames,
         fps=int(fps),
-        tempo_bpm=float(np.asarray(tempo).reshape(-1)[0]),
+        tempo_bpm=beats.tempo_bpm,
         duration_s=duration_s,
+        beat_times=beat_times,
     )
 
 

@@ -41,6 +41,9 @@ MAX_MODE_SCALE = 2.0
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000
 
+#: The shortest music (seconds) troupe takes: below it there is no beat to dance to, and the
+#: feature analysis windows (up to 2048 samples) outgrow the signal.
+MIN_MUSIC_SECONDS = 1.0
 
 #: The fastest a dancer may travel between two keyframes (m/s, the straight-line distance over the
 #: interval; a jog, where a sprinter runs 10): keyframes that need more are refused (:mod:`troupe.keyframes`).

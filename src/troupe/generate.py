@@ -195,7 +195,7 @@ class DanceGenerator:
                                   f"parameters for this music and duration, got {len(latents)}")
             meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes, bf16, feats.beat_frames if beat_snap else None, sway, latents,
+                                            keyframes, bf16, feats.beat_positions if beat_snap else None, sway, latents,
                                             float(temperature), float(unison))
         log.info("forward kinematics%s", " and foot locking" if foot_lock else "")
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time

@@ -97,7 +97,7 @@ class Clip:
 
 @dataclass(frozen=True, eq=False)
 class Track:
-    """One music file and its beat frames (at the build's frame rate)."""
+    """One music file and its beats in frames (floats, at the build's frame rate)."""
 
     path: Path
     beats: np.ndarray
@@ -131,7 +131,7 @@ def load_tracks(folder: Path, cfg: BuildConfig, workers: int | None, progress: b
     tracks = []
     for path in files:
         feats = feature_cache.cached_music_features(path, fps=cfg.fps)
-        tracks.append(Track(path, feats.beat_frames.astype(np.float64), feats.num_frames))
+        tracks.append(Track(path, feats.beat_positions, feats.num_frames))
     return tracks
 
 

@@ -27,7 +27,7 @@ from troupe.fileio import atomic_path
 log = logging.getLogger(__name__)
 
 #: Bump when the feature extraction changes, so stale cache entries are not reused.
-FEATURE_CACHE_VERSION = 1
+FEATURE_CACHE_VERSION = 2
 
 
 def cache_dir() -> Path:
@@ -66,6 +66,7 @@ def cached_music_features(path: str | Path, fps: int = FPS, cache: Path | None =
                 return audio.MusicFeatures(
                     features=z["features"], beat_frames=z["beat_frames"], fps=int(z["fps"]),
                     tempo_bpm=float(z["tempo_bpm"]), duration_s=float(z["duration_s"]),
+                    beat_times=z["beat_times"],
                 )
         except (OSError, KeyError, ValueError):
             log.warning("ignoring unreadable cache entry %s", entry)
@@ -73,7 +74,7 @@ def cached_music_features(path: str | Path, fps: int = FPS, cache: Path | None =
     entry.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(entry) as tmp:
         np.savez(tmp, features=feats.features, beat_frames=feats.beat_frames, fps=feats.fps,
-                 tempo_bpm=feats.tempo_bpm, duration_s=feats.duration_s)
+                 tempo_bpm=feats.tempo_bpm, duration_s=feats.duration_s, beat_times=feats.beat_times)
     return feats
 
 

@@ -211,9 +211,11 @@ def grounded(smpl_poses: np.ndarray, root_trans: np.ndarray) -> np.ndarray:
 
 def crop_music(feats: audio.MusicFeatures, frames: int) -> audio.MusicFeatures:
     """The first ``frames`` frames of ``feats``."""
+    kept = feats.beat_frames < frames
     return audio.MusicFeatures(
-        features=feats.features[:frames], beat_frames=feats.beat_frames[feats.beat_frames < frames],
+        features=feats.features[:frames], beat_frames=feats.beat_frames[kept],
         fps=feats.fps, tempo_bpm=feats.tempo_bpm, duration_s=min(feats.duration_s, frames / feats.fps),
+        beat_times=feats.beat_times[kept],
     )
 
 

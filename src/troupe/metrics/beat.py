@@ -19,6 +19,16 @@ same dance at 60 fps:
 Index conventions follow each source: FACT/GCD put the speed between frames t-1 and t at frame t
 (speed 0 at frame 0), Bailando puts the speed between k and k+1 at frame k. A set of dancers is
 scored per dancer; the functions return one score per dancer (the caller averages).
+
+Music beats are whole frames at the dance's frame rate, as every definition has them: the
+published evaluation code reads them from the beat one-hot column of its music features, which it
+fills with librosa's ``beat_track`` on the onset envelope at the feature frame rate. troupe's
+feature column holds the frame nearest each beat of :mod:`troupe.beat_tracker` instead
+(:attr:`troupe.audio.MusicFeatures.beat_frames`), and ``troupe evaluate`` passes those: the same
+definition on the same tracker as beat snapping, whose beats sit on the music's onsets where
+librosa's at 30 fps drift with a tempo rounded to whole frames (``benchmarks/beats.py``). The float
+beat times are not used here, since the motion beats are whole frames too; so scores are not
+comparable digit for digit with tables computed on librosa's beats.
 """
 
 from __future__ import annotations
