@@ -148,7 +148,13 @@ def test_keyframes_after_the_end_of_the_dance_are_refused():
     assert np.allclose(follow_paths(np.zeros((2, 300, 2), np.float32), at_end, 30)[:, -1], [[1, 0], [3, 0]])
 
 
-def test_command_line_refuses_impossible_keyframes_in_one_line(song, tmp_path, capsys):
+def test_command_line_refuses_impossible_keyframes_in_one_line(song, tmp_path, capsys, monkeypatch):
+    from troupe.generate import DanceGenerator
+
+    def never(*args, **kwargs):
+        raise AssertionError("the model ran before the keyframes were checked")
+
+    monkeypatch.setattr(DanceGenerator, "_dance", never)  # both are refused before any dancing
     for name, keys, words in [("fast", two_keys(1, [(50, 0), (2, 0)]), ("dancer 0", "50.0 m/s", "at 1 s")),
                               ("late", two_keys(6, [(1, 0), (3, 0)]), ("at 6 s", "4.0 s long"))]:
         (tmp_path / f"{name}.json").write_text(json.dumps(keys))

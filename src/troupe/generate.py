@@ -43,7 +43,8 @@ from troupe.choreography import Choreography, file_sha256
 from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
-from troupe.keyframes import Keyframes, follow_facing, follow_paths, formation_keyframes, section_times
+from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes,
+                             section_times)
 from troupe.model.global_motion import integrate, root_bounce, root_sway
 from troupe.model.modes import model_draws, sample_modes
 from troupe.model.pdvae import PDVAE, canonicalize
@@ -180,6 +181,7 @@ class DanceGenerator:
         if keyframes is not None:
             if keyframes.num_dancers != dancers:
                 raise TroupeError(f"the keyframes list {keyframes.num_dancers} dancers but --dancers is {dancers}")
+            check_within(keyframes, total / self.cfg.fps)  # before the model runs, not after
             start, formation_name = keyframes.positions[0], None
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         bf16 = resolve_precision(precision) == "bf16"
