@@ -52,3 +52,52 @@ def test_the_command_line_imports_no_heavy_library():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]"
+
+
+def test_a_missing_song_is_refused_before_the_model_loads(tmp_path, capsys, monkeypatch):
+    from troupe.generate import DanceGenerator
+
+    def never(*args, **kwargs):
+        raise AssertionError("the model was loaded before the music path was checked")
+
+    monkeypatch.setattr(DanceGenerator, "from_checkpoint", classmethod(never))
+    code = main(["generate", str(tmp_path / "nothere.wav"), "--dancers", "2", "--out", str(tmp_path / "x.npz")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "does not exist" in err[0]
+
+
+def test_the_heartbeat_repeats_a_long_stage_and_stays_quiet_under_a_progress_bar():
+    import logging
+    import time
+
+    from tqdm import tqdm
+
+    from troupe.cli import Heartbeat
+
+    records = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            records.append(record.getMessage())
+
+    handler = Keep()
+    logger = logging.getLogger("troupe")
+    logger.addHandler(handler)
+    old = logger.level
+    logger.setLevel(logging.INFO)
+    beat = Heartbeat(every=0.3)
+    beat.start(handler)
+    try:
+        logger.info("loading the model")
+        time.sleep(1.6)  # the stage runs long: about one reminder every 0.3-0.55 s (the thread polls 4 times a second)
+        said = [r for r in records if r.startswith("... still loading the model")]
+        assert 2 <= len(said) <= 7, records
+        with tqdm(total=3, disable=False, file=open("/dev/null", "w")) as bar:
+            records.clear()
+            time.sleep(0.8)
+            bar.update(3)
+        assert not records  # a progress bar is output enough
+    finally:
+        beat.stop()
+        logger.removeHandler(handler)
+        logger.setLevel(old)

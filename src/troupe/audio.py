@@ -132,6 +132,18 @@ def beat_frames_from_times(times_s: np.ndarray, fps: int = FPS) -> np.ndarray:
     return np.unique(frames)
 
 
+def check_audio_path(path: str | os.PathLike) -> None:
+    """Raise TroupeError unless ``path`` is a readable file (cheap: no decoding), so a wrong path is
+    refused before any long work."""
+    p = Path(path)
+    if p.is_dir():
+        raise TroupeError(f"{p} is a folder; give an audio file ({_FORMATS})")
+    if not p.exists():
+        raise TroupeError(f"audio file {p} does not exist; check the path")
+    if not os.access(p, os.R_OK):
+        raise TroupeError(f"cannot read {p}: permission denied; check the file's permissions")
+
+
 def load_audio(
     path: str | os.PathLike, sr: int | None = None, duration: float | None = None,
     max_seconds: float = MAX_MUSIC_SECONDS,
@@ -159,12 +171,7 @@ def load_audio(
         raise TroupeError(f"{p}: sample rate must be a positive integer, got {sr}")
     if duration is not None and not duration > 0:
         raise TroupeError(f"{p}: duration must be a positive number of seconds, got {duration}")
-    if p.is_dir():
-        raise TroupeError(f"{p} is a folder; give an audio file ({_FORMATS})")
-    if not p.exists():
-        raise TroupeError(f"audio file {p} does not exist; check the path")
-    if not os.access(p, os.R_OK):
-        raise TroupeError(f"cannot read {p}: permission denied; check the file's permissions")
+    check_audio_path(p)
     if duration is not None and duration > max_seconds:
         raise TroupeError(f"{p}: duration {duration:g} s is over the limit of {max_seconds:g} s "
                           f"(raise it with --max-seconds)")

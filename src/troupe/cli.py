@@ -11,6 +11,8 @@ import argparse
 import importlib
 import logging
 import sys
+import threading
+import time
 
 from troupe import __version__
 from troupe.errors import TroupeError
@@ -99,11 +101,57 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Heartbeat(logging.Filter):
+    """Says that a long stage is still running: when no message and no progress bar has been
+    shown for ``every`` seconds, logs ``... still <the last stage> (N s)`` again.
+
+    A filter on the logging handler, so it sees every stage message go by; a daemon thread
+    does the waiting. :meth:`start` / :meth:`stop` bracket a command.
+    """
+
+    def __init__(self, every: float = 2.0):
+        super().__init__()
+        self.every = every
+        self.last_message = ""
+        self.since = self.last_time = time.monotonic()
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if not getattr(record, "heartbeat", False):
+            self.last_message = record.getMessage()
+            self.since = time.monotonic()
+        self.last_time = time.monotonic()
+        return True
+
+    def _bars_running(self) -> bool:
+        tqdm = sys.modules.get("tqdm")
+        return bool(tqdm is not None and any(not getattr(b, "disable", True) for b in list(tqdm.tqdm._instances)))
+
+    def _run(self) -> None:
+        while not self._done.wait(0.25):
+            now = time.monotonic()
+            if self.last_message and now - self.last_time >= self.every and not self._bars_running():
+                logging.getLogger("troupe").info("... still %s (%.0f s)", self.last_message.rstrip("."),
+                                                  now - self.since, extra={"heartbeat": True})
+
+    def start(self, handler: logging.Handler) -> None:
+        handler.addFilter(self)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._done.set()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if not getattr(args, "quiet", False) else logging.WARNING,
-                        format="troupe: %(message)s")
+    quiet = getattr(args, "quiet", False)
+    logging.basicConfig(level=logging.INFO if not quiet else logging.WARNING, format="troupe: %(message)s")
+    heartbeat = None
+    if not quiet and sys.stderr.isatty() and logging.getLogger().handlers:  # on a terminal, never in a pipe
+        heartbeat = Heartbeat()
+        heartbeat.start(logging.getLogger().handlers[0])
     try:
         args.func(args)
     except TroupeError as exc:
@@ -112,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("troupe: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if heartbeat is not None:
+            heartbeat.stop()
     return 0
 
 

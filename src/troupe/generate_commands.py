@@ -75,6 +75,9 @@ def cmd_generate(args: argparse.Namespace) -> None:
 
     for path in output_files(args.out, args.dancers, args.keep_npz):  # fail before the long work, not after
         check_output_path(path, overwrite=args.overwrite)
+    from troupe.audio import check_audio_path
+
+    check_audio_path(args.music)
     start = load_start_file(args.start, args.dancers) if args.start else None
     keys = None
     if args.keyframes:
