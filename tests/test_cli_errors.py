@@ -28,6 +28,8 @@ def _usage_error(argv, capsys) -> str:
     (["generate", "X", "--dancers", "2", "--out", "x.npz", "--duration", "-5"], "argument --duration"),
     (["generate", "X", "--dancers", "2"], "the following arguments are required: --out"),
     (["export", "d.npz", "--format", "fbx", "--out", "x.fbx"], "invalid choice: 'fbx'"),
+    (["generate", "X", "--dancers", "2", "--out", "x.npz", "--from", "3"],
+     "unrecognized arguments: --from 3 (see 'troupe generate --help')"),
     (["render", "d.npz", "--out", "x.mp4", "--from", "-1"], "argument --from: must be 0 or more"),
 ])
 def test_argument_errors_are_one_line_naming_the_subcommands_help(capsys, argv, expect):
@@ -40,6 +42,8 @@ def test_no_command_and_nested_commands_are_one_line_too(capsys):
                                         "(see 'troupe --help')")
     assert _usage_error(["nonsense"], capsys).startswith("troupe: error: argument COMMAND: invalid choice")
     assert _usage_error(["plot", "beats", "d.npz"], capsys).endswith("(see 'troupe plot beats --help')")
+    assert _usage_error(["plot", "beats", "d.npz", "--out", "y.png", "--bogus"], capsys) == (
+        "troupe: error: unrecognized arguments: --bogus (see 'troupe plot beats --help')")
     assert _usage_error(["data", "synth", "--out", "x", "--groups", "0"], capsys).endswith(
         "(see 'troupe data synth --help')")
 

@@ -101,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _innermost(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The deepest subcommand parser ``args`` went through (``troupe plot beats``'s for its options)."""
+    while True:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        chosen = subs and subs[0].choices.get(getattr(args, subs[0].dest, None) or "")
+        if not chosen:
+            return parser
+        parser = chosen
+
+
 class Heartbeat(logging.Filter):
     """Says that a long stage is still running: when no message and no progress bar has been
     shown for ``every`` seconds, logs ``... still <the last stage> (N s)`` again.
@@ -145,7 +155,9 @@ class Heartbeat(logging.Filter):
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # name the (sub)command whose --help lists what it takes, not the top level's
+        _innermost(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
     quiet = getattr(args, "quiet", False)
     logging.basicConfig(level=logging.INFO if not quiet else logging.WARNING, format="troupe: %(message)s")
     heartbeat = None
