@@ -38,12 +38,12 @@ from scipy.spatial.transform import Rotation
 
 from troupe import skeleton
 from troupe.constants import FPS
-from troupe.data import leg_ik
+from troupe.data import leg_ik, music_synth
 from troupe.data import moves as mv
 
 J = skeleton.JOINT_INDEX
 FORMATIONS: tuple[str, ...] = ("line", "circle", "grid", "wedge")
-STYLES: tuple[str, ...] = ("house", "hiphop", "latin", "ballad", "rock")
+STYLES: tuple[str, ...] = music_synth.STYLES  # every style the music has, the choreographer dances
 
 #: Minimum distance between two dancers' formation slots (m). With straight-line
 #: transitions under an optimal (sum of squared distances) assignment, dancers stay

@@ -135,7 +135,6 @@ ARM_POSES: dict[str, tuple[float, float, float, float]] = {
     "chamber": (-70.0, -54.0, 72.0, 125.0),
     "clap_open": (58.0, -30.0, -26.0, 51.0),
     "clap": (84.0, -23.0, -5.0, 72.0),
-    "clap_high": (82.0, 38.0, -26.0, 57.0),
     "punch": (94.0, -1.0, 6.0, 0.0),
     "punch_up": (49.0, 83.0, 2.0, 2.0),
     "forward": (94.0, -10.0, -1.0, 0.0),
@@ -143,12 +142,10 @@ ARM_POSES: dict[str, tuple[float, float, float, float]] = {
     "side_low": (11.0, -34.0, 2.0, 0.0),
     "up": (29.0, 82.0, 7.0, 2.0),
     "v_up": (15.0, 50.0, -1.0, 0.0),
-    "cactus": (-4.0, 6.0, -85.0, 83.0),
     "pump_low": (34.0, 17.0, -70.0, 79.0),
     "pump_high": (51.0, 75.0, -8.0, 3.0),
     "point_up": (52.0, 40.0, -1.0, 0.0),
     "point_across": (102.0, -23.0, 28.0, 37.0),
-    "point_side": (4.0, 12.0, -2.0, 0.0),
     "wave_up": (-4.0, 20.0, -73.0, 32.0),
     "wave_down": (1.0, -29.0, 80.0, 16.0),
     "reach_up": (54.0, 68.0, -4.0, 0.0),
@@ -156,7 +153,6 @@ ARM_POSES: dict[str, tuple[float, float, float, float]] = {
     "cabbage_in": (72.0, -49.0, -18.0, 100.0),
     "cabbage_out": (66.0, -21.0, -36.0, 71.0),
     "fist_side": (-16.0, -57.0, 14.0, 104.0),
-    "shimmy": (42.0, -45.0, -39.0, 84.0),
 }
 
 S = STANCE_X
@@ -182,7 +178,6 @@ def paddle_turn(counts: int = 4) -> tuple[tuple[Plant, ...], tuple[Plant, ...], 
 
 
 _PADDLE = paddle_turn(4)
-_BOUNCE = tuple((c + 0.0, 0.05) for c in range(9)) + tuple((c + 0.5, 0.0) for c in range(8))
 
 
 def beat_bounce(counts: int, down: float = 0.05, up: float = 0.0, every: float = 1.0) -> tuple[tuple[float, float], ...]:
