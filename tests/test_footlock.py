@@ -166,7 +166,7 @@ def test_generation_locks_feet_by_default_and_no_foot_lock_turns_it_off(song, tm
     on = gen.generate(song, dancers=4, seed=1)
     off = gen.generate(song, dancers=4, seed=1, foot_lock=False)
     skate_on, skate_off = np.nanmean(M.foot_skate(on.joints, 30)), np.nanmean(M.foot_skate(off.joints, 30))
-    assert skate_on < 0.92 * skate_off  # shipped model, this track, seeds 1-5: 0.88-0.90 (earlier models: 0.85-0.89, 0.86-0.88, 0.79-0.83)
+    assert skate_on < 0.92 * skate_off  # shipped model, this track, seeds 1-5: 0.45-0.50 (the models of the old data: 0.79-0.90)
     assert M.tif(on.joints) == 0
     np.testing.assert_allclose(on.joints[..., 12:, :] - on.root_trans[..., None, :],
                                off.joints[..., 12:, :] - off.root_trans[..., None, :], atol=1e-5)  # upper body kept
@@ -178,3 +178,36 @@ def test_generation_locks_feet_by_default_and_no_foot_lock_turns_it_off(song, tm
 
     np.testing.assert_allclose(Choreography.load(tmp_path / "off.npz").joints, off.joints, atol=1e-6)
     np.testing.assert_allclose(Choreography.load(tmp_path / "on.npz").joints, on.joints, atol=1e-6)
+
+
+def test_ground_stands_the_feet_in_contact_on_the_floor_and_keeps_a_flight_arc():
+    from troupe.footlock import ground
+
+    poses, root = sliding_body(n=1, t=40, slide=0.0, height=0.8)  # the body 10-15 cm too low: feet under the floor
+    joints = skeleton.smpl_to_joints(poses, root)
+    contact = np.ones((1, 40, 2), bool)
+    contact[0, 15:25] = False  # a flight: no foot in contact
+    lift = np.zeros(40, np.float32)
+    lift[15:25] = 0.2 * np.sin(np.linspace(0, np.pi, 10))
+    root[0, :, 1] += lift
+    joints[0, :, :, 1] += lift[:, None]
+    out = ground(joints, root, contact, smooth_frames=0.01)
+    lowest = (joints[..., list(skeleton.FOOT_JOINTS), 1] + (out - root)[..., 1:2]).min(-1)[0]
+    assert np.abs(lowest[contact[0].any(-1)]).max() < 1e-5  # planted feet exactly on the floor
+    assert (lowest[17:23] > 0.05).all()  # the flight keeps its arc above it
+    assert np.allclose(out[..., [0, 2]], root[..., [0, 2]])  # only the height changes
+
+
+def test_generation_grounds_by_default_and_no_ground_turns_it_off(song, tmp_path, capsys):
+    gen = DanceGenerator.from_checkpoint()
+    on = gen.generate(song, dancers=4, seed=1)
+    off = gen.generate(song, dancers=4, seed=1, ground=False)
+    sunk = [(d.joints[..., list(skeleton.FOOT_JOINTS), 1].min(-1) < -0.02).mean() for d in (on, off)]
+    assert sunk[0] <= 0.01 and sunk[0] < sunk[1], sunk  # measured on this track, seeds 1-3: 0 % against 5.3-7.3 %
+    assert on.meta["ground"] and not off.meta["ground"]
+    code, _, err = run_cli(["generate", str(song), "--dancers", "4", "--seed", "1", "--quiet", "--no-ground",
+                            "--out", str(tmp_path / "off.npz")], capsys)
+    assert code == 0, err
+    from troupe.choreography import Choreography
+
+    np.testing.assert_allclose(Choreography.load(tmp_path / "off.npz").joints, off.joints, atol=1e-6)

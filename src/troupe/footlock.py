@@ -271,3 +271,25 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
                 out[..., jt, :][on] = aa[:, col]
     result = (out.reshape(n, t, -1), root)
     return result + ((joints.numpy(),) if with_joints else ())
+
+
+def ground(joints: np.ndarray, root_trans: np.ndarray, contact: np.ndarray, smooth_frames: float = 1.5) -> np.ndarray:
+    """The root (n, t, 3) raised or lowered so that the lowest foot joint of a leg in contact stands
+    on the floor (y = 0), as the data's pelvis stands on its planted feet.
+
+    ``joints`` (n, t, 24, 3) and ``contact`` (n, t, 2) per leg (:func:`detect_contacts`). Where no
+    leg is in contact (a jump), the offset is interpolated between the neighbouring contacts, so a
+    flight keeps its own arc; the offset is smoothed over ``smooth_frames`` (Gaussian sigma).
+    """
+    n, t = joints.shape[:2]
+    out = np.array(root_trans, dtype=np.float32, copy=True)
+    frames = np.arange(t)
+    for i in range(n):
+        lows = np.stack([joints[i, :, [a, f], 1].min(0) for _, _, a, f in LEGS], axis=-1)  # (t, 2)
+        lows = np.where(contact[i], lows, np.inf).min(-1)
+        down = np.isfinite(lows)
+        if not down.any():
+            continue
+        offset = np.interp(frames, frames[down], -lows[down])
+        out[i, :, 1] += gaussian_filter1d(offset, smooth_frames, mode="nearest").astype(np.float32)
+    return out

@@ -101,7 +101,7 @@ class DanceGenerator:
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
                  sway: bool = True, latents: list[PhaseParams] | None = None,
-                 temperature: float = 1.0, unison: float = DEFAULT_UNISON) -> Choreography:
+                 temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -119,6 +119,9 @@ class DanceGenerator:
             sway: add the fast part of the decoder's own root path (side steps, weight shifts) to
                 the global motion predictor's travel, and of its root height (bounce) to the
                 predictor's height (:func:`troupe.model.global_motion.root_sway`, ``root_bounce``).
+            ground: stand the pelvis on the feet in contact (:func:`troupe.footlock.ground`: the lowest
+                foot joint of a leg in contact on the floor, flights keeping their arc), before foot
+                locking; off, the root height is the predictor's (plus the bounce with ``sway``).
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
@@ -186,7 +189,7 @@ class DanceGenerator:
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
-        meta.update(beat_snap=bool(beat_snap), sway=bool(sway))
+        meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground))
         if temperature != 1.0:
             meta["temperature"] = float(temperature)
         meta["unison"] = float(unison)
@@ -204,6 +207,10 @@ class DanceGenerator:
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
             p, r = np.asarray(poses[part]), root[part]
+            if ground:  # the pelvis on the planted feet (as the data stand), then the feet locked there
+                j0 = skeleton.smpl_to_joints(p, r)
+                r = footlock.ground(j0, r, footlock.detect_contacts(np.asarray(contacts[part]), j0, self.cfg.fps))
+                root[part] = r
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
                 # one forward kinematics pass: the contacts are found from the joints foot_lock computes
                 p, r, j = footlock.foot_lock(
