@@ -210,7 +210,8 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 
 
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
-              blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M):
+              blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
+              ground: bool = False):
     """Hold planted feet (module docstring).
 
     Args:
@@ -220,6 +221,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
             from the joints take no forward kinematics pass of their own.
         leash: metres; a held ankle is kept within this horizontal distance of its own position
             (None: held exactly, however far the body travels).
+        ground: first stand the root on the feet in contact (:func:`ground_offset`, from the contacts of the
+            input's joints), then find the contacts to lock again on the grounded joints; ``contact`` must
+            then be a function.
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -233,6 +237,10 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     rot = skeleton.axis_angle_to_matrix(torch.from_numpy(poses).reshape(n, t, skeleton.NUM_JOINTS, 3))
     with torch.no_grad():
         joints, glob = skeleton.forward_kinematics(rot, torch.from_numpy(root), return_global=True)
+    if ground:
+        offset = ground_offset(joints.numpy(), contact(joints.numpy()))
+        root[..., 1] += offset
+        joints[..., 1] += torch.from_numpy(offset)[..., None]  # a raised root raises every joint alike
     if callable(contact):
         contact = contact(joints.numpy())
     ankle_idx = [leg[2] for leg in LEGS]
@@ -273,23 +281,29 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     return result + ((joints.numpy(),) if with_joints else ())
 
 
-def ground(joints: np.ndarray, root_trans: np.ndarray, contact: np.ndarray, smooth_frames: float = 1.5) -> np.ndarray:
-    """The root (n, t, 3) raised or lowered so that the lowest foot joint of a leg in contact stands
-    on the floor (y = 0), as the data's pelvis stands on its planted feet.
+def ground_offset(joints: np.ndarray, contact: np.ndarray, smooth_frames: float = 1.5) -> np.ndarray:
+    """How far (n, t) m to raise each dancer's root so that the lowest foot joint of a leg in contact
+    stands on the floor (y = 0), as the data's pelvis stands on its planted feet.
 
     ``joints`` (n, t, 24, 3) and ``contact`` (n, t, 2) per leg (:func:`detect_contacts`). Where no
     leg is in contact (a jump), the offset is interpolated between the neighbouring contacts, so a
-    flight keeps its own arc; the offset is smoothed over ``smooth_frames`` (Gaussian sigma).
+    flight keeps its own arc; the offset is smoothed over ``smooth_frames`` (Gaussian sigma). The
+    root and every joint move by it alike, so no forward kinematics is needed after.
     """
     n, t = joints.shape[:2]
-    out = np.array(root_trans, dtype=np.float32, copy=True)
+    out = np.zeros((n, t), np.float32)
     frames = np.arange(t)
     for i in range(n):
         lows = np.stack([joints[i, :, [a, f], 1].min(0) for _, _, a, f in LEGS], axis=-1)  # (t, 2)
         lows = np.where(contact[i], lows, np.inf).min(-1)
         down = np.isfinite(lows)
-        if not down.any():
-            continue
-        offset = np.interp(frames, frames[down], -lows[down])
-        out[i, :, 1] += gaussian_filter1d(offset, smooth_frames, mode="nearest").astype(np.float32)
+        if down.any():
+            out[i] = gaussian_filter1d(np.interp(frames, frames[down], -lows[down]), smooth_frames, mode="nearest")
+    return out
+
+
+def ground(joints: np.ndarray, root_trans: np.ndarray, contact: np.ndarray, smooth_frames: float = 1.5) -> np.ndarray:
+    """The root (n, t, 3) raised or lowered by :func:`ground_offset`."""
+    out = np.array(root_trans, dtype=np.float32, copy=True)
+    out[..., 1] += ground_offset(joints, contact, smooth_frames)
     return out

@@ -207,18 +207,22 @@ class DanceGenerator:
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
             p, r = np.asarray(poses[part]), root[part]
-            if ground:  # the pelvis on the planted feet (as the data stand), then the feet locked there
-                j0 = skeleton.smpl_to_joints(p, r)
-                r = footlock.ground(j0, r, footlock.detect_contacts(np.asarray(contacts[part]), j0, self.cfg.fps))
-                root[part] = r
+
+            def found(joints, part=part):  # the model's contacts or the motion's own
+                return footlock.detect_contacts(np.asarray(contacts[part]), joints, self.cfg.fps)
+
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
-                # one forward kinematics pass: the contacts are found from the joints foot_lock computes
-                p, r, j = footlock.foot_lock(
-                    p, r, lambda joints: footlock.detect_contacts(np.asarray(contacts[part]), joints, self.cfg.fps),
-                    with_joints=True)
-                poses[part], root[part] = p, r
+                # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
+                # and the contacts to lock work on the joints foot_lock computes
+                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground)
             else:
                 j = skeleton.smpl_to_joints(p, r)
+                if ground:
+                    offset = footlock.ground_offset(j, found(j))
+                    r = np.array(r, np.float32)
+                    r[..., 1] += offset
+                    j[..., 1] += offset[..., None]
+            poses[part], root[part] = p, r
             joints[part] = j
             spill.release(poses, joints, contacts)
         log.info("separating bodies that touch")
