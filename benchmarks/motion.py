@@ -42,19 +42,11 @@ COLUMNS = ("local_speed", "knee95_deg", "yaw_range_deg", "steps_per_min", "skate
 TARGETS = {"local_speed": 0.8, "knee95_deg": 0.8, "yaw_range_deg": 0.5, "steps_per_min": 0.7}
 
 
-def root_rotations(smpl_poses: np.ndarray) -> np.ndarray:
-    """Root rotation matrices (n, t, 3, 3) of axis-angle poses (n, t, 72)."""
-    import torch
-
-    rot = torch.as_tensor(np.asarray(smpl_poses[..., :3], dtype=np.float32))
-    return skeleton.axis_angle_to_matrix(rot).numpy().astype(np.float64)
-
-
 def clip_of(smpl_poses: np.ndarray, root_trans: np.ndarray, joints: np.ndarray | None, fps: float) -> dict:
     """:func:`troupe.metrics.motion.clip_stats` of one group's SMPL motion."""
     if joints is None:
         joints = skeleton.smpl_to_joints(smpl_poses, root_trans)
-    return motion.clip_stats(joints, root_rotations(smpl_poses), root_trans, fps)
+    return motion.clip_stats(joints, motion.root_rotations(smpl_poses), root_trans, fps)
 
 
 def dataset_clips(root: Path, split: str | None) -> list[dict]:

@@ -47,10 +47,7 @@ def frame_figures(joints: np.ndarray, smpl_poses: np.ndarray, fps: float) -> dic
     speed = np.linalg.norm(np.diff(local, axis=1), axis=-1).mean(-1) * fps
     speed = np.concatenate((speed[:, :1], speed), axis=1)
     knees = motion.knee_flexion(joints).reshape(n, 2, t).max(1)
-    import torch
-
-    rot = skeleton.axis_angle_to_matrix(torch.as_tensor(smpl_poses[..., :3], dtype=torch.float32)).numpy()
-    yaw = motion.heading(rot.astype(np.float64))
+    yaw = motion.heading(motion.root_rotations(smpl_poses))
     turn = np.abs(np.diff(yaw, axis=1, prepend=yaw[:, :1])) * fps * 180.0 / np.pi
     ankles = joints[:, :, motion.ANKLES, 1]
     ankles = ankles - np.percentile(ankles.min(-1), 2, axis=1)[:, None, None]

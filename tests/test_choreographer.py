@@ -8,7 +8,7 @@ import torch
 
 from troupe import skeleton
 from troupe.data import choreo_synth as cs
-from troupe.data import gdance, leg_ik, move_sheet, music_synth
+from troupe.data import gdance, leg_ik, move_sheet, music_synth, performer
 from troupe.data import moves as mv
 from troupe.data.synthetic import SynthConfig, make_group, write_dataset
 
@@ -88,7 +88,7 @@ def test_jumps_fly_a_ballistic_arc_with_both_feet_off_the_floor():
         assert len(longest) / FPS >= 0.2, f"{name}: {len(longest)} frames in the air"
         y = trans[longest, 1].astype(np.float64)
         accel = np.diff(y, 2) * FPS ** 2
-        assert np.allclose(accel, -cs.GRAVITY, atol=0.05), (name, accel)
+        assert np.allclose(accel, -performer.GRAVITY, atol=0.05), (name, accel)
         if name != "hop":
             assert lowest[longest].max() > 0.05  # clearly off the floor
 

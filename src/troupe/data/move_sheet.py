@@ -16,26 +16,27 @@ from scipy.spatial.transform import Rotation
 from troupe import skeleton
 from troupe.constants import FPS
 from troupe.data import choreo_synth as cs
+from troupe.data import performer
 from troupe.data import moves as mv
 
 LEAD_COUNTS = 4  # groove counts before the move
 
 
 def dance_move(move: mv.Move, tempo_bpm: float = 110.0, fps: int = FPS, mirror: bool = False,
-               scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, cs.BeatClock]:
+               scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, performer.BeatClock]:
     """A lone dancer doing ``move`` after a 4-count groove, then grooving 4 counts.
 
     Returns (smpl_poses (t, 72), root_trans (t, 3), move_ids (t,), the beat clock).
     """
     counts = LEAD_COUNTS + move.counts + 4
     beats = np.arange(counts + 2) * 60.0 / tempo_bpm
-    clock = cs.BeatClock(beats, tempo_bpm)
-    placements = [cs.Placement(0, cs.groove(LEAD_COUNTS)),
-                  cs.Placement(LEAD_COUNTS, move, mirror=mirror, scale=scale),
-                  cs.Placement(LEAD_COUNTS + move.counts, cs.groove(4))]
-    score = cs._score(placements, clock, np.zeros(2), 0.0)
+    clock = performer.BeatClock(beats, tempo_bpm)
+    placements = [performer.Placement(0, cs.groove(LEAD_COUNTS)),
+                  performer.Placement(LEAD_COUNTS, move, mirror=mirror, scale=scale),
+                  performer.Placement(LEAD_COUNTS + move.counts, cs.groove(4))]
+    timeline = performer.score(placements, clock, np.zeros(2), 0.0)
     n_frames = int(np.ceil(clock.time(counts) * fps)) + 1
-    dancer = cs.realise(score, n_frames, fps)
+    dancer = performer.realise(timeline, n_frames, fps)
     poses = Rotation.from_matrix(dancer.rotations.reshape(-1, 3, 3)).as_rotvec().reshape(n_frames, -1)
     return poses.astype(np.float32), dancer.root.astype(np.float32), dancer.move_ids, clock
 

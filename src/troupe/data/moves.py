@@ -158,10 +158,11 @@ ARM_POSES: dict[str, tuple[float, float, float, float]] = {
 S = STANCE_X
 
 
-def turned(yaw_deg: float, x: float, z: float = 0.0) -> tuple[float, float]:
-    """(x, z) of the move frame turned by ``yaw_deg`` about the vertical (positive turns left)."""
+def turned(yaw_deg, x, z=0.0):
+    """(x, z) turned by ``yaw_deg`` about the vertical (positive turns +z toward +x, the dancer's left);
+    numbers or arrays of one shape."""
     a = np.deg2rad(yaw_deg)
-    return float(np.cos(a) * x + np.sin(a) * z), float(-np.sin(a) * x + np.cos(a) * z)
+    return np.cos(a) * x + np.sin(a) * z, -np.sin(a) * x + np.cos(a) * z
 
 
 def paddle_turn(counts: int = 4) -> tuple[tuple[Plant, ...], tuple[Plant, ...], tuple[tuple[float, float], ...]]:

@@ -80,6 +80,14 @@ def heading(root_rot: np.ndarray) -> np.ndarray:
     return np.unwrap(np.arctan2(z[..., 0], z[..., 2]), axis=1)
 
 
+def root_rotations(smpl_poses: np.ndarray) -> np.ndarray:
+    """Root rotation matrices (n, t, 3, 3) float64 of SMPL axis-angle poses (n, t, 72)."""
+    import torch
+
+    rot = torch.as_tensor(np.asarray(smpl_poses[..., :3], dtype=np.float32))
+    return skeleton.axis_angle_to_matrix(rot).numpy().astype(np.float64)
+
+
 def _smoothed_root(root: np.ndarray, fps: float) -> np.ndarray:
     """(n, t - k + 1, 2) the floor position of the root averaged over 1 s (k frames)."""
     k = max(int(round(fps)), 1)
