@@ -92,9 +92,10 @@ def main() -> None:
         music_synth.write_wav(music_synth.synthesize("latin", 24.0, seed=1), song)
         key_rows, drawn = [], None
         for n in (8, 64):
-            keys = formation_keyframes(["line", "circle", "grid"], n, [0, 8, 16], 24.0)
+            names = ["line", "circle", "grid"] if n < 20 else ["grid", "random", "grid"]  # a line of 64 is 63 m long
+            keys = formation_keyframes(names, n, [0, 8, 16], 24.0)
             dance, row = keyframe_row(gen, song, keys)
-            key_rows.append({"case": f"{n} dancers, line -> circle -> grid", **row})
+            key_rows.append({"case": f"{n} dancers, {' -> '.join(names)}", **row})
             drawn = drawn or (dance, keys)
         pos = np.array([[-1.5, 0], [1.5, 0], [0, 2.0], [0, -2.0]], np.float32)
         swap = Keyframes(np.array([0.0, 6.0, 12.0]), np.stack([pos, pos[[1, 0, 3, 2]], pos]))

@@ -433,3 +433,34 @@ def test_canonical_heading_carries_a_turn_from_window_to_window(checkpoint, song
     assert np.abs(turned[:, 0]).max() < 1.0  # everyone starts facing +z
     absolute = spinning(False)
     assert (absolute.max(1) - absolute.min(1)).max() < 0.5 * (turned.max(1) - turned.min(1)).min()
+
+
+def test_integrating_on_a_leash_settles_near_home():
+    """integrate_home: a constant velocity settles |v| tau from home; at zero velocity a dancer
+    put 1 m off goes back; the plain integral drifts on without end."""
+    from troupe.model.global_motion import HOME_TAU_S, integrate, integrate_home
+
+    fps, t = 30, 30 * 60
+    v = torch.zeros(1, t, 2)
+    v[..., 0] = 0.05  # 5 cm/s: the shipped model's bias on one song
+    home = torch.zeros(1, t, 2)
+    leashed = integrate_home(torch.zeros(1, 2), v, home, fps)
+    assert leashed[0, -1, 0] == pytest.approx(0.05 * HOME_TAU_S, rel=0.02)
+    assert integrate(torch.zeros(1, 2), v, fps)[0, -1, 0] == pytest.approx(0.05 * (t - 1) / fps)
+    back = integrate_home(torch.tensor([[1.0, 0.0]]), torch.zeros(1, t, 2), home, fps)
+    assert back[0, 3 * fps * int(HOME_TAU_S), 0] < 0.06  # about e^-3 of the way after 3 tau
+
+
+def test_a_long_constant_tempo_track_does_not_drift(tmp_path):
+    """The shipped model over 150 s of one tempo: the group's 1-s smoothed centroid stays within
+    1 m of where it started, and nobody runs off (1.5 m/s over a second at most)."""
+    from troupe.metrics import motion
+
+    path = tmp_path / "steady.wav"
+    music_synth.write_wav(music_synth.synthesize("house", 150.0, seed=2, tempo_bpm=124.0), path)
+    dance = DanceGenerator.from_checkpoint().generate(path, dancers=8, seed=0, formation_name="circle")
+    assert motion.centroid_drift(dance.root_trans, dance.fps) < 1.0
+    stats = motion.clip_stats(dance.joints, motion.root_rotations(dance.smpl_poses), dance.root_trans, dance.fps)
+    assert stats["max_1s_speed"] < 1.5
+    start = dance.root_trans[:, 0, [0, 2]]
+    assert np.linalg.norm(dance.root_trans[..., [0, 2]] - start[:, None], axis=-1).max() < 1.5  # near its place

@@ -12,8 +12,9 @@ from cli_helpers import assert_one_line_error, run_cli
 from troupe import metrics as M
 from troupe.choreography import Choreography
 from troupe.data import music_synth
-from troupe.constants import MAX_TRAVEL_SPEED
+from troupe.constants import FORMATION_SPEED, MAX_TRAVEL_SPEED
 from troupe.errors import TroupeError
+from troupe.metrics import motion
 from troupe.generate import DanceGenerator
 from troupe.keyframes import (Keyframes, facing_degrees, follow_paths, formation_keyframes, keyframe_frames,
                               load_keyframes, parse_keyframes, section_times)
@@ -42,14 +43,37 @@ def keyframe_errors(dance: Choreography, keys: Keyframes) -> np.ndarray:
     return np.linalg.norm(dance.root_trans[:, at][..., [0, 2]] - keys.positions.transpose(1, 0, 2), axis=-1)
 
 
+#: The formations of the keyframe tests, per group size: a line of 64 dancers is 63 m long, too far
+#: from any circle to walk to in 8 s.
+SEQUENCES = {8: ["line", "circle", "grid"], 64: ["grid", "random", "grid"]}
+
+
 @pytest.mark.parametrize("dancers", [8, 64])
 def test_dancers_reach_every_keyframe_without_touching(gen, song, dancers):
-    keys = formation_keyframes(["line", "circle", "grid"], dancers, [0, 8, 16], 24.0)
-    assert len(keys.times) == 5  # line, (hold) line -> circle, (hold) circle -> grid
+    keys = formation_keyframes(SEQUENCES[dancers], dancers, [0, 8, 16], 24.0)
+    assert len(keys.times) == 5  # first, (hold) first -> second, (hold) second -> third
     dance = gen.generate(song, dancers=dancers, seed=2, keyframes=keys)
     errors = keyframe_errors(dance, keys)
     assert errors.max() < TOLERANCE_M and errors.mean() < MEAN_TOLERANCE_M
     assert M.tif(dance.joints) == 0
+    assert motion.clip_stats(dance.joints, motion.root_rotations(dance.smpl_poses), dance.root_trans,
+                             dance.fps)["max_1s_speed"] <= 1.5
+
+
+def test_formation_moves_are_walked_and_wait_when_too_far():
+    """A formation change takes what its farthest dancer needs at FORMATION_SPEED: a short one
+    still ends at its change time, a long one starts when the last has arrived and arrives late,
+    and one that cannot arrive before the end is left out."""
+    keys = formation_keyframes(["line", "circle", "grid"], 8, [0, 8, 16], 24.0)
+    np.testing.assert_allclose(keys.times[[2, 4]], [8.0, 16.0])  # on time
+    speed = np.linalg.norm(np.diff(keys.positions, axis=0), axis=-1).max(1) / np.diff(keys.times)
+    assert speed.max() <= FORMATION_SPEED + 1e-6
+    far = formation_keyframes(["line", "circle", "grid"], 20, [0, 8, 16], 24.0)
+    assert far.times[1] > 8.0 and far.times[1] == pytest.approx(
+        np.linalg.norm(far.positions[1] - far.positions[0], axis=-1).max() / FORMATION_SPEED)
+    assert far.times[-1] > 16.0  # the next move waited for the first to arrive
+    none = formation_keyframes(["line", "circle"], 64, [0, 8], 24.0)  # 32 m to walk: after the end
+    assert len(none.times) == 1
 
 
 def test_dancers_swap_places_and_turn_when_told(gen, song):

@@ -48,3 +48,8 @@ MIN_MUSIC_SECONDS = 1.0
 #: The fastest a dancer may travel between two keyframes (m/s, the straight-line distance over the
 #: interval; a jog, where a sprinter runs 10): keyframes that need more are refused (:mod:`troupe.keyframes`).
 MAX_TRAVEL_SPEED = 3.0
+#: The mean speed (m/s) of the farthest dancer in a move that ``--formations`` builds, at most: a
+#: walk. The moves ease in and out (smoothstep), so the fastest moment is 1.5 times it (1.2 m/s),
+#: leaving room for the dancer's own travel within the 1.5 m/s that a dancer not told otherwise by
+#: keyframes never exceeds over a second (at 1.0, 64 dancers reached 1.56 m/s: tests/test_keyframes.py).
+FORMATION_SPEED = 0.8

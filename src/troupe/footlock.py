@@ -43,6 +43,8 @@ MIN_CONTACT_FRAMES = 2
 HOLD_LEASH_M = 0.05
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
+#: A flat foot's ankle height (m) above the floor in the rest pose, for a leg that is never in contact.
+STANCE_ANKLE_M = 0.08
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
 
 
@@ -211,8 +213,8 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
-              ground: bool = False):
-    """Hold planted feet (module docstring).
+              ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None):
+    """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
         smpl_poses: (n, t, 72) axis-angle; root_trans: (n, t, 3) metres.
@@ -224,6 +226,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         ground: first stand the root on the feet in contact (:func:`ground_offset`, from the contacts of the
             input's joints), then find the contacts to lock again on the grounded joints; ``contact`` must
             then be a function.
+        steps: wherever a dancer travels, its feet step along the path instead of being held
+            (:func:`troupe.stepping.plan_steps`: footfalls on ``beats``, frames as floats, at
+            ``fps``), so travel never reads as gliding.
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -249,9 +254,12 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
                                   np.asarray(contact, bool).transpose(0, 2, 1).reshape(n * 2, t), blend)
     held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
+    target = ankles + weight[..., None] * leashed(held - ankles, leash)
+    if steps:
+        target, weight = _with_steps(target, weight, ankles, rot[..., 0, :, :].numpy(), root,
+                                     np.asarray(contact, bool), fps, beats)
     if not weight.any():
         return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
-    target = ankles + weight[..., None] * leashed(held - ankles, leash)
     rest = skeleton.REST_OFFSETS
     reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
     drop = _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
@@ -279,6 +287,27 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
                 out[..., jt, :][on] = aa[:, col]
     result = (out.reshape(n, t, -1), root)
     return result + ((joints.numpy(),) if with_joints else ())
+
+
+def _with_steps(target: np.ndarray, weight: np.ndarray, ankles: np.ndarray, root_rot: np.ndarray,
+                root: np.ndarray, contact: np.ndarray, fps: float,
+                beats: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The lock's ankle targets (n, t, 2, 3) and weights (n, t, 2) with every travel stepped
+    (:func:`troupe.stepping.plan_steps`); a stepped frame takes the step's target."""
+    from troupe import stepping
+
+    target, weight = target.copy(), weight.copy()
+    for i in range(len(root)):
+        # a flat foot's ankle height: the median of the leg's ankle on its contact frames (the rest pose's without)
+        heights = np.array([np.median(ankles[i, contact[i, :, leg], leg, 1]) if contact[i, :, leg].any()
+                            else STANCE_ANKLE_M for leg in range(2)])
+        step_t, step_w = stepping.plan_steps(root[i], root_rot[i], ankles[i], heights, fps, beats)
+        if not step_w.any():
+            continue
+        w = step_w[..., None]
+        target[i] = target[i] * (1 - w) + step_t * w
+        weight[i] = np.maximum(weight[i], step_w)
+    return target, weight
 
 
 def ground_offset(joints: np.ndarray, contact: np.ndarray, smooth_frames: float = 1.5) -> np.ndarray:

@@ -43,9 +43,9 @@ from troupe.choreography import Choreography, file_sha256
 from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
-from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes,
+from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes, key_paths,
                              section_times)
-from troupe.model.global_motion import anchor_features, integrate, root_bounce, root_sway
+from troupe.model.global_motion import anchor_features, integrate_home, root_bounce, root_sway
 from troupe.model.modes import model_draws, sample_modes
 from troupe.model.pdvae import PDVAE, turn_motion, window_heading
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
@@ -101,7 +101,8 @@ class DanceGenerator:
                  keyframes: Keyframes | None = None, formations: list[str] | None = None,
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
                  sway: bool = True, latents: list[PhaseParams] | None = None,
-                 temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True) -> Choreography:
+                 temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True,
+                 steps: bool = True) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -122,6 +123,8 @@ class DanceGenerator:
             ground: stand the pelvis on the feet in contact (:func:`troupe.footlock.ground`: the lowest
                 foot joint of a leg in contact on the floor, flights keeping their arc), before foot
                 locking; off, the root height is the predictor's (plus the bounce with ``sway``).
+            steps: with ``foot_lock``, a travelling dancer's feet step along its path on the music's
+                beats instead of being held (:mod:`troupe.stepping`), so travel is walked, not glided.
             keyframes: where each dancer must be at given times (:mod:`troupe.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
@@ -189,7 +192,7 @@ class DanceGenerator:
         pos0 = self._start_positions(dancers, seed, formation_name, start)
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
-        meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground))
+        meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground), steps=bool(steps and foot_lock))
         if temperature != 1.0:
             meta["temperature"] = float(temperature)
         meta["unison"] = float(unison)
@@ -214,7 +217,8 @@ class DanceGenerator:
             if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
                 # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
                 # and the contacts to lock work on the joints foot_lock computes
-                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground)
+                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
+                                             fps=self.cfg.fps, beats=feats.beat_positions)
             else:
                 j = skeleton.smpl_to_joints(p, r)
                 if ground:
@@ -315,6 +319,9 @@ class DanceGenerator:
         vel = np.zeros((n, frames, 2), np.float32)
         root_xz = np.zeros((n, frames, 2), np.float32)
         root_xz[:, 0] = pos0
+        # where each dancer belongs over the song: its place, or the keyframes' path (integrate_home)
+        home = (key_paths(keys, self.cfg.fps, frames) if keys is not None
+                else np.broadcast_to(pos0[:, None].astype(np.float32), (n, frames, 2)))
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
@@ -386,15 +393,17 @@ class DanceGenerator:
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
                     height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
                     vel[chunk, s:s + w] += (v[0] * wt).numpy()
-                    win_xz[chunk] = integrate(torch.from_numpy(start_xz[chunk]), v[0], self.cfg.fps).numpy()
+                    win_xz[chunk] = integrate_home(torch.from_numpy(start_xz[chunk]), v[0],
+                                                   torch.from_numpy(home[chunk, s:s + w]), self.cfg.fps).numpy()
                     if spilled:  # hand back this chunk's pages now, not after the whole window
                         spill.release(rot6d, contacts)
             headings, prev_start = next_headings, s
             end = starts[wi + 1] if wi + 1 < len(starts) else frames
-            root_xz[:, s:end] = integrate(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]),
-                                          self.cfg.fps).numpy()
-            if end < frames:
-                root_xz[:, end] = root_xz[:, end - 1] + vel[:, end - 1] / self.cfg.fps
+            if end < frames:  # one frame more: the next window starts from it
+                end += 1
+            root_xz[:, s:end] = integrate_home(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]),
+                                               torch.from_numpy(np.ascontiguousarray(home[:, s:end])),
+                                               self.cfg.fps).numpy()
             spill.release(rot6d, contacts)
             bar.update(1)
             if on_progress is not None:

@@ -33,6 +33,7 @@ distance (synchronous straight moves under that assignment never cross).
 from __future__ import annotations
 
 import json
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,9 +41,11 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from troupe.constants import MAX_TRAVEL_SPEED
+from troupe.constants import FORMATION_SPEED, MAX_TRAVEL_SPEED
 from troupe.errors import TroupeError
 from troupe.start_positions import FORMATIONS, check_spacing, formation
+
+log = logging.getLogger(__name__)
 
 #: Largest |x| or |z| accepted in a keyframe file (metres).
 MAX_COORD_M = 10_000.0
@@ -184,12 +187,19 @@ def formation_keyframes(names: list[str], dancers: int, times: list[float], dura
                         transition_s: float = 3.0, spacing: float | None = None) -> Keyframes:
     """Keyframes that hold formation ``names[i % len(names)]`` from ``times[i]`` and move to the next.
 
+    Each move ends at its change time and takes at most ``transition_s`` and half the time since
+    the previous change, but never less than the farthest dancer needs at
+    :data:`~troupe.constants.FORMATION_SPEED` (so that no dancer outruns a brisk walk: the easing
+    peaks at 1.5 times that mean speed). A move that cannot be done in time starts as soon as the
+    previous one has arrived and arrives late, and the changes after it wait; those that would
+    arrive after the end of the dance are dropped (both are logged).
+
     Args:
         names: formation names (:data:`troupe.start_positions.FORMATIONS`), used in turn, cycling.
         dancers: n.
         times: increasing change times in seconds, the first normally 0.
         duration: length of the dance (s); changes at or after it are dropped.
-        transition_s: how long each move takes (at most half the time between changes).
+        transition_s: the longest a short move takes (s).
     """
     unknown = [f for f in names if f not in FORMATIONS]
     if not names or unknown:
@@ -198,17 +208,30 @@ def formation_keyframes(names: list[str], dancers: int, times: list[float], dura
     kw = {} if spacing is None else {"spacing": spacing}
     slots = formation(names[0], dancers, **kw)
     key_t, key_p = [0.0], [slots]
+    arrived, late = 0.0, []
     for i, t in enumerate(starts[1:], start=1):
         target = formation(names[i % len(names)], dancers, seed=i, **kw)
         cost = ((slots[:, None, :] - target[None, :, :]) ** 2).sum(-1)
         _, cols = linear_sum_assignment(cost)
-        move = min(transition_s, 0.5 * (t - starts[i - 1]))
-        if t - move > key_t[-1] + 1e-6:
-            key_t.append(t - move)  # still in the old formation ...
+        farthest = float(np.sqrt(cost[np.arange(dancers), cols].max()))
+        move = max(min(transition_s, 0.5 * (t - starts[i - 1])), farthest / FORMATION_SPEED)
+        begin = max(t - move, arrived)
+        if begin + move > duration:
+            log.warning("--formations: the move to %s at %.1f s would arrive after the end of the dance "
+                        "(%.1f m at most %.1f m/s on average); it and the later changes are left out",
+                        names[i % len(names)], t, farthest, FORMATION_SPEED)
+            break
+        if begin > key_t[-1] + 1e-6:
+            key_t.append(begin)  # still in the old formation ...
             key_p.append(slots)
         slots = target[cols]
-        key_t.append(t)  # ... and in the new one at the change time
+        arrived = begin + move
+        if arrived > t + 1e-6:
+            late.append(f"{names[i % len(names)]} at {arrived:.1f} s instead of {t:.1f} s")
+        key_t.append(arrived)  # ... and in the new one when the walk there is done
         key_p.append(slots)
+    if late:
+        log.info("--formations: some moves are too far to walk in time, so they arrive late: %s", "; ".join(late))
     return Keyframes(np.asarray(key_t), np.stack(key_p).astype(np.float32), source="--formations")
 
 
@@ -259,6 +282,12 @@ def _interpolate(values: np.ndarray, frames_at: np.ndarray, t: int) -> np.ndarra
     shape = (-1,) + (1,) * (values.ndim - 1)
     out = values[seg] * (1 - w).reshape(shape) + values[nxt] * w.reshape(shape)  # (t, n, ...)
     return np.moveaxis(out, 0, 1)
+
+
+def key_paths(keys: Keyframes, fps: int, frames: int) -> np.ndarray:
+    """The floor paths (n, t, 2) m the keyframes ask for alone: through every keyframe at its time,
+    easing (smoothstep) from one to the next, the first held before and the last after."""
+    return _interpolate(keys.positions, keyframe_frames(keys, fps, frames), frames).astype(np.float32)
 
 
 def follow_paths(root_xz: np.ndarray, keys: Keyframes, fps: int) -> np.ndarray:

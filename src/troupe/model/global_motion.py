@@ -37,6 +37,33 @@ def integrate(start_xz: torch.Tensor, velocity_xz: torch.Tensor, fps: int) -> to
     return torch.cat((start_xz.unsqueeze(-2), start_xz.unsqueeze(-2) + steps), dim=-2)
 
 
+#: Time constant (s) of :func:`integrate_home`'s pull towards a dancer's home: generation lets a
+#: dancer's predicted travel take it about |v| x this from its place in the formation, no further.
+HOME_TAU_S = 2.0
+
+
+def integrate_home(start_xz: torch.Tensor, velocity_xz: torch.Tensor, home_xz: torch.Tensor, fps: int,
+                   tau_s: float = HOME_TAU_S) -> torch.Tensor:
+    """:func:`integrate` on a leash: floor positions (..., t, 2) from a start (..., 2), velocities
+    (..., t, 2) m/s and a home path (..., t, 2) m, where each step also goes ``1 - exp(-1 / (tau_s
+    fps))`` of the way back home (a leaky integrator).
+
+    The global motion predictor is trained to predict a window's path from the window's start;
+    generation chains windows over a whole song, which no training loss sees, so a velocity
+    slightly off on average (the shipped model's decoded dances read as 5 cm/s of travel on one
+    song) adds up without bound (3 m in 60 s). On the leash, a constant velocity v settles
+    |v| ``tau_s`` from home, and moves faster than ``tau_s`` (steps, sways, a walk of a second
+    or two) are kept nearly whole; where dancers go over a song is the home path's: their
+    places, the keyframes or ``--formations``.
+    """
+    keep = 1.0 - math.exp(-1.0 / (tau_s * fps))
+    x, out = start_xz, [start_xz]
+    for i in range(velocity_xz.shape[-2] - 1):
+        x = x + velocity_xz[..., i, :] / fps + keep * (home_xz[..., i, :] - x)
+        out.append(x)
+    return torch.stack(out, dim=-2)
+
+
 #: Seconds over which :func:`root_sway` averages a path's velocity and :func:`root_bounce` a height
 #: (their slow parts).
 SWAY_WINDOW_S = 1.0
