@@ -52,6 +52,8 @@ def test_steps_turns_and_flight():
     joints[0, 100:110] += [0.0, 0.2, 0.0]  # a jump: everything 20 cm up for 10 frames
     stats = motion.dancer_stats(joints, rot, root, FPS)
     assert abs(stats["airborne_frac"][0] - 10 / 120) < 1e-9 and abs(stats["float_frac"][0] - 10 / 120) < 1e-9
+    assert stats["longest_flight_s"][0] == 10 / FPS
+    assert list(motion.longest_run(np.array([[0, 1, 1, 0, 1, 1, 1], [0, 0, 0, 0, 0, 0, 0]], bool))) == [3, 0]
 
 
 def test_knee_flexion_of_a_right_angle():

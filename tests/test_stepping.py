@@ -85,3 +85,25 @@ def test_a_generated_walk_to_a_keyframe_steps(tmp_path):
                                              dance.root_trans[:, seg], FPS)
     assert figures[True]["skate_cm"][0] < 0.5 < figures[False]["skate_cm"][0]
     assert figures[True]["steps_per_min"][0] >= 60
+
+
+def test_no_foot_sinks_below_the_floor():
+    """foot_lock(floor=True) solves a leg that would go under the floor up onto it (the other joints
+    untouched); a generated dance (the shipped model, defaults) has no foot joint under the floor."""
+    poses, root = walking_body(distance=0.0)
+    root[..., 1] -= 0.05  # the whole body 5 cm into the floor, no leg in contact
+    contact = np.zeros((1, 150, 2), bool)
+    sunk = skeleton.smpl_to_joints(poses, root)
+    p, r = foot_lock(poses, root, contact, floor=True)
+    out = skeleton.smpl_to_joints(p, r)
+    feet = list(skeleton.FOOT_JOINTS)
+    assert sunk[..., feet, 1].min() < -0.04 and out[..., feet, 1].min() > -1e-3
+    upper = [j for j in range(24) if j not in (1, 2, 4, 5, 7, 8, 10, 11)]
+    np.testing.assert_allclose(out[..., upper, :], sunk[..., upper, :], atol=1e-5)
+
+
+def test_a_generated_dance_stands_on_the_floor(tmp_path):
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("hiphop", 20.0, seed=8), song)
+    dance = DanceGenerator.from_checkpoint().generate(song, dancers=4, seed=1)
+    assert dance.joints[..., list(skeleton.FOOT_JOINTS), 1].min() > -0.005

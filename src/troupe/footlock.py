@@ -43,8 +43,6 @@ MIN_CONTACT_FRAMES = 2
 HOLD_LEASH_M = 0.05
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
-#: A flat foot's ankle height (m) above the floor in the rest pose, for a leg that is never in contact.
-STANCE_ANKLE_M = 0.08
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
 
 
@@ -213,7 +211,8 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
-              ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None):
+              ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None,
+              floor: bool = False):
     """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
@@ -226,6 +225,8 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         ground: first stand the root on the feet in contact (:func:`ground_offset`, from the contacts of the
             input's joints), then find the contacts to lock again on the grounded joints; ``contact`` must
             then be a function.
+        floor: no foot joint ends under the floor (y = 0): a leg whose ankle or toe would sink is
+            solved up onto it (the foot keeps its orientation).
         steps: wherever a dancer travels, its feet step along the path instead of being held
             (:func:`troupe.stepping.plan_steps`: footfalls on ``beats``, frames as floats, at
             ``fps``), so travel never reads as gliding.
@@ -256,13 +257,14 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
     target = ankles + weight[..., None] * leashed(held - ankles, leash)
     if steps:
-        target, weight = _with_steps(target, weight, ankles, rot[..., 0, :, :].numpy(), root,
-                                     np.asarray(contact, bool), fps, beats)
-    if not weight.any():
-        return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
+        target, weight = _with_steps(target, weight, joints.numpy(), rot[..., 0, :, :].numpy(), root, fps, beats)
     rest = skeleton.REST_OFFSETS
     reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
     drop = _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
+    if floor:  # no foot joint under the floor, wherever the leg is: those legs are solved up onto it
+        target, weight = _above_floor(target, weight, joints.numpy(), drop)
+    if not weight.any():
+        return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
     root[..., 1] -= drop
     out = poses.reshape(n, t, skeleton.NUM_JOINTS, 3).copy()
     with torch.no_grad():
@@ -289,19 +291,39 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     return result + ((joints.numpy(),) if with_joints else ())
 
 
-def _with_steps(target: np.ndarray, weight: np.ndarray, ankles: np.ndarray, root_rot: np.ndarray,
-                root: np.ndarray, contact: np.ndarray, fps: float,
-                beats: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+def _above_floor(target: np.ndarray, weight: np.ndarray, joints: np.ndarray,
+                 drop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ankle targets (n, t, 2, 3) and weights (n, t, 2) raised so that no leg's lowest foot joint
+    (ankle or toe) ends below the floor (y = 0): a leg already solved keeps its target, raised
+    where needed; a free leg whose joint would sink (after the pelvis ``drop`` (n, t)) is solved to
+    its own ankle raised by as much. The IK keeps the foot's orientation, so the toe moves with
+    the ankle. ``joints`` (n, t, 24, 3) before the drop."""
+    ankles = joints[:, :, [leg[2] for leg in LEGS]] - np.stack((0 * drop, drop, 0 * drop), -1)[:, :, None]
+    below_ankle = ankles[..., 1] - np.minimum(ankles[..., 1], joints[:, :, [leg[3] for leg in LEGS], 1] - drop[..., None])
+    solved = weight > 0
+    where = np.where(solved[..., None], target, ankles)
+    lift = np.maximum(below_ankle - where[..., 1], 0.0)  # how far the lowest joint is under the floor
+    sink = lift > 0
+    if not sink.any():
+        return target, weight
+    where = where.copy()
+    where[..., 1] += lift
+    return where.astype(np.float32), np.where(sink, np.maximum(weight, 1.0), weight).astype(np.float32)
+
+
+def _with_steps(target: np.ndarray, weight: np.ndarray, joints: np.ndarray, root_rot: np.ndarray,
+                root: np.ndarray, fps: float, beats: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """The lock's ankle targets (n, t, 2, 3) and weights (n, t, 2) with every travel stepped
-    (:func:`troupe.stepping.plan_steps`); a stepped frame takes the step's target."""
+    (:func:`troupe.stepping.plan_steps`; ``joints`` (n, t, 24, 3) the dance's); a stepped frame takes
+    the step's target."""
     from troupe import stepping
 
     target, weight = target.copy(), weight.copy()
+    ankles = joints[:, :, [leg[2] for leg in LEGS]]
+    toes = joints[:, :, [leg[3] for leg in LEGS], 1]
+    lift = np.maximum(ankles[..., 1] - toes, 0.0)  # (n, t, 2): the ankle over the leg's lowest joint
     for i in range(len(root)):
-        # a flat foot's ankle height: the median of the leg's ankle on its contact frames (the rest pose's without)
-        heights = np.array([np.median(ankles[i, contact[i, :, leg], leg, 1]) if contact[i, :, leg].any()
-                            else STANCE_ANKLE_M for leg in range(2)])
-        step_t, step_w = stepping.plan_steps(root[i], root_rot[i], ankles[i], heights, fps, beats)
+        step_t, step_w = stepping.plan_steps(root[i], root_rot[i], ankles[i], lift[i], fps, beats)
         if not step_w.any():
             continue
         w = step_w[..., None]

@@ -218,7 +218,7 @@ class DanceGenerator:
                 # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
                 # and the contacts to lock work on the joints foot_lock computes
                 p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
-                                             fps=self.cfg.fps, beats=feats.beat_positions)
+                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=ground)
             else:
                 j = skeleton.smpl_to_joints(p, r)
                 if ground:

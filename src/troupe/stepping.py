@@ -110,14 +110,16 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3 - 2 * x)
 
 
-def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, stance_height: np.ndarray,
+def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle_lift: np.ndarray,
                fps: float, beats: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Ankle targets and weights that make one dancer step wherever it travels.
 
     Args:
         root: pelvis positions (t, 3) m; root_rot: root rotation matrices (t, 3, 3);
         ankles: the generated ankles (t, 2, 3) m (their offsets from the pelvis keep the dancer's
-            stance); stance_height: each ankle's height (2,) m when its foot is flat on the floor.
+            stance); ankle_lift: each ankle's height (t, 2) m above its leg's lowest foot joint (0
+            where the toe is above the ankle), fixed by the foot's orientation, which the IK keeps:
+            a planted ankle is put that high, so the leg's lowest joint is on the floor.
         beats: the music's beats in frames (float), or None.
     Returns:
         targets (t, 2, 3) m and weights (t, 2) in [0, 1]: 1 during a travel, eased in and out
@@ -165,7 +167,7 @@ def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, stanc
             u = np.where(span < mine[0], 0.0, u)
             s = _smoothstep(u)[:, None]
             target_xz = plant[k] * (1 - s) + plant[nxt] * s
-            height = stance_height[leg] + LIFT_M * np.sin(np.pi * np.clip(u, 0.0, 1.0))
+            height = ankle_lift[lo:hi, leg] + LIFT_M * np.sin(np.pi * np.clip(u, 0.0, 1.0))
             targets[lo:hi, leg, 0], targets[lo:hi, leg, 2] = target_xz[:, 0], target_xz[:, 1]
             targets[lo:hi, leg, 1] = height
         ease = np.minimum(_smoothstep((span - (a - EASE_FRAMES)) / EASE_FRAMES),

@@ -12,7 +12,8 @@ the pelvis path, at ``fps``. The definitions (those the project's issues measure
 * **yaw**: the heading of the root rotation's z axis, unwrapped; its range per dancer;
 * **knee flexion**: 180 degrees less the hip-knee-ankle angle (0 is a straight leg);
 * **airborne**: the lowest foot joint more than 5 cm above its 2nd percentile; **float**: more
-  than 5 cm above the world floor (y = 0); **below**: more than 2 cm under it;
+  than 5 cm above the world floor (y = 0); **below**: more than 2 cm under it; the **longest
+  flight** is the longest airborne stretch (s), which tells a jump from hovering;
 * **local speed**: the mean speed of the joints relative to the pelvis (m/s);
 * a dancer's **speed** is that of its 1-s smoothed root over 1 s; the **centroid drift** is
   the largest distance of the 1-s smoothed group centroid from its first value.
@@ -128,7 +129,18 @@ def dancer_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarra
         "knee95_deg": np.percentile(knee_flexion(joints), 95, axis=1),
         "max_1s_speed": speed,
         "airborne_frac": (lowest - np.percentile(lowest, 2, axis=1)[:, None] > 0.05).mean(1),
+        # a jump is in the air for well under a second (the data's longest flights: 0.3-0.5 s); hovering is not
+        "longest_flight_s": longest_run(lowest - np.percentile(lowest, 2, axis=1)[:, None] > 0.05) / fps,
     }
+
+
+def longest_run(flags: np.ndarray) -> np.ndarray:
+    """Length (n,) in frames of the longest run of True in each row of ``flags`` (n, t)."""
+    out = np.zeros(len(flags), np.int64)
+    for i, row in enumerate(np.asarray(flags, bool)):
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], row.astype(np.int8), [0]))))
+        out[i] = (edges[1::2] - edges[::2]).max() if len(edges) else 0
+    return out
 
 
 def centroid_drift(root_trans: np.ndarray, fps: float) -> float:
@@ -146,6 +158,7 @@ def clip_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarray,
            if k not in ("max_1s_speed", "lowest_foot_m")}
     out["lowest_foot_m"] = float(per["lowest_foot_m"].min())
     out["max_1s_speed"] = float(per["max_1s_speed"].max())
+    out["longest_flight_s"] = float(per["longest_flight_s"].max())
     out["centroid_drift_m"] = centroid_drift(root_trans, fps)
     out["dancers"], out["seconds"] = int(joints.shape[0]), float(joints.shape[1] / fps)
     return out
@@ -156,6 +169,7 @@ def summary(clips: list[dict[str, float]]) -> dict[str, float]:
     keys = [k for k in clips[0] if k not in ("dancers", "seconds")]
     out = {k: float(np.median([c[k] for c in clips])) for k in keys}
     out["max_1s_speed"] = max(c["max_1s_speed"] for c in clips)
+    out["longest_flight_s"] = max(c["longest_flight_s"] for c in clips)
     out["centroid_drift_m"] = max(c["centroid_drift_m"] for c in clips)
     out["lowest_foot_m"] = min(c["lowest_foot_m"] for c in clips)
     out["clips"] = len(clips)
