@@ -16,7 +16,8 @@ the pelvis path, at ``fps``. The definitions (those the project's issues measure
   flight** is the longest airborne stretch (s), which tells a jump from hovering;
 * **local speed**: the mean speed of the joints relative to the pelvis (m/s);
 * a dancer's **speed** is that of its 1-s smoothed root over 1 s; the **centroid drift** is
-  the largest distance of the 1-s smoothed group centroid from its first value.
+  the largest distance of the 1-s smoothed group centroid from its first value, and a dancer's
+  distance **from its place** that of its own 1-s smoothed root.
 
 Every function is pure. Per-dancer figures come from :func:`dancer_stats`; :func:`clip_stats`
 summarises a group (medians over dancers, as a clip); :func:`summary` medians over clips.
@@ -128,6 +129,7 @@ def dancer_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarra
         "yaw_range_deg": np.degrees(yaw.max(1) - yaw.min(1)),
         "knee95_deg": np.percentile(knee_flexion(joints), 95, axis=1),
         "max_1s_speed": speed,
+        "from_place_m": (np.linalg.norm(smooth - smooth[:, :1], axis=-1).max(1) if smooth.shape[1] else np.zeros(n)),
         "airborne_frac": (lowest - np.percentile(lowest, 2, axis=1)[:, None] > 0.05).mean(1),
         # a jump is in the air for well under a second (the data's longest flights: 0.3-0.5 s); hovering is not
         "longest_flight_s": longest_run(lowest - np.percentile(lowest, 2, axis=1)[:, None] > 0.05) / fps,
@@ -159,6 +161,7 @@ def clip_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarray,
     out["lowest_foot_m"] = float(per["lowest_foot_m"].min())
     out["max_1s_speed"] = float(per["max_1s_speed"].max())
     out["longest_flight_s"] = float(per["longest_flight_s"].max())
+    out["from_place_m"] = float(per["from_place_m"].max())
     out["centroid_drift_m"] = centroid_drift(root_trans, fps)
     out["dancers"], out["seconds"] = int(joints.shape[0]), float(joints.shape[1] / fps)
     return out
@@ -170,6 +173,7 @@ def summary(clips: list[dict[str, float]]) -> dict[str, float]:
     out = {k: float(np.median([c[k] for c in clips])) for k in keys}
     out["max_1s_speed"] = max(c["max_1s_speed"] for c in clips)
     out["longest_flight_s"] = max(c["longest_flight_s"] for c in clips)
+    out["from_place_m"] = max(c["from_place_m"] for c in clips)
     out["centroid_drift_m"] = max(c["centroid_drift_m"] for c in clips)
     out["lowest_foot_m"] = min(c["lowest_foot_m"] for c in clips)
     out["clips"] = len(clips)
