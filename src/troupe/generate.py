@@ -350,6 +350,9 @@ class DanceGenerator:
                                 offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
                                 amp_log_std=prior.amp_log_std.expand(n, -1),
                                 shift_log_std=prior.shift_log_std.expand(n, -1))
+            # the middle of this window's overlap with the previous one: where their phases join
+            # (window_shift), their cross-fade is even, and the heading is handed on
+            join = (s + prev[1] + w) // 2 if prev is not None else 0
             prev = (z, s)
             next_headings = np.zeros((n, w), np.float32)
             # positions at the window start are final (all earlier windows are blended in)
@@ -368,8 +371,10 @@ class DanceGenerator:
                     raw = model.motion_norm.denormalize(local)[0]
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     turn = torch.zeros(len(chunk))
-                    if turning:  # this window's turn: its first frame to the heading reached at frame s
-                        turn = torch.from_numpy(headings[chunk, s - prev_start]) - window_heading(raw, model.layout)
+                    if turning:  # this window's turn: to the heading reached where the two windows join
+                        r0 = rot_slice.start
+                        decoded = skeleton.heading_of(skeleton.sixd_to_matrix(raw[..., r0:r0 + 6]))  # (c, w)
+                        turn = torch.from_numpy(headings[chunk, join - prev_start]) - decoded[:, join - s]
                         nb = skeleton.turn_floor(nb, -turn[:, None, None])  # the neighbours in its frame
                     anchor = None
                     if self.cfg.global_anchor:  # where it stands, in the frame it was decoded in
@@ -386,8 +391,7 @@ class DanceGenerator:
                     if turning:  # the window, its travel included, into the world
                         raw = turn_motion(raw, model.layout, turn)
                         v = skeleton.turn_floor(v, turn[None, :, None])
-                        r0 = rot_slice.start
-                        next_headings[chunk] = skeleton.heading_of(skeleton.sixd_to_matrix(raw[..., r0:r0 + 6])).numpy()
+                        next_headings[chunk] = (decoded + turn[:, None]).numpy()
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
