@@ -84,6 +84,7 @@ def test_a_generated_walk_to_a_keyframe_steps(tmp_path):
         figures[steps] = motion.dancer_stats(dance.joints[:, seg], motion.root_rotations(dance.smpl_poses[:, seg]),
                                              dance.root_trans[:, seg], FPS)
     assert figures[True]["skate_cm"][0] < 0.5 < figures[False]["skate_cm"][0]
+    assert dance.meta["steps"]
     assert figures[True]["steps_per_min"][0] >= 60
 
 
@@ -107,3 +108,25 @@ def test_a_generated_dance_stands_on_the_floor(tmp_path):
     music_synth.write_wav(music_synth.synthesize("hiphop", 20.0, seed=8), song)
     dance = DanceGenerator.from_checkpoint().generate(song, dancers=4, seed=1)
     assert dance.joints[..., list(skeleton.FOOT_JOINTS), 1].min() > -0.005
+
+
+def test_no_steps_on_the_command_line_holds_the_feet(tmp_path, capsys):
+    from cli_helpers import run_cli
+    from troupe.choreography import Choreography
+
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("latin", 10.0, seed=2), song)
+    keys = tmp_path / "keys.json"
+    keys.write_text('{"keyframes": [{"time": 0, "positions": [[-2, 0]]}, {"time": 2, "positions": [[-2, 0]]},'
+                    ' {"time": 7, "positions": [[2, 0]]}]}')
+    outs = {}
+    for flag in ([], ["--no-steps"]):
+        out = tmp_path / f"dance{len(flag)}.npz"
+        code, _, err = run_cli(["generate", str(song), "--dancers", "1", "--keyframes", str(keys), "--quiet",
+                                "--out", str(out)] + flag, capsys)
+        assert code == 0, err
+        outs[bool(flag)] = Choreography.load(out)
+    walk = slice(3 * FPS, 6 * FPS)
+    skate = {k: motion.dancer_stats(d.joints[:, walk], motion.root_rotations(d.smpl_poses[:, walk]),
+                                    d.root_trans[:, walk], FPS)["skate_cm"][0] for k, d in outs.items()}
+    assert skate[False] < 0.5 < skate[True], skate
