@@ -40,7 +40,6 @@ from torch import nn
 from troupe import __version__, bench
 from troupe.config import preset
 from troupe.generate import DanceGenerator
-from troupe.model.global_motion import ANCHOR_DIM
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import phase_features
 
@@ -147,7 +146,6 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
     nb = torch.randn(1, dancers, cfg.neighbours, w, 2, generator=g)
     ok = torch.ones(1, dancers, cfg.neighbours, dtype=torch.bool)
     t_idx = torch.arange(w)
-    anchor = torch.randn(1, dancers, ANCHOR_DIM, generator=g) if cfg.global_anchor else None
     precision = DanceGenerator._precision
 
     @torch.no_grad()
@@ -155,7 +153,7 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
         with precision(bf16):
             local = model.decoder(model.curve(z, w), kv).float()
         with precision(bf16):
-            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok, emb, anchor)
+            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok, emb)
         return v.float(), h.float()
 
     return run

@@ -411,9 +411,9 @@ def test_canonical_heading_carries_a_turn_from_window_to_window(checkpoint, song
     rate = np.radians(90.0)  # rad/s
 
     def spinning(canonical: bool) -> np.ndarray:
-        cfg = dataclasses.replace(base.cfg, canonical_heading=canonical, global_anchor=canonical)
+        cfg = dataclasses.replace(base.cfg, canonical_heading=canonical)
         model = PDVAE(cfg)
-        model.load_state_dict(base.model.state_dict(), strict=False)  # the anchor's projection starts at 0
+        model.load_state_dict(base.model.state_dict())
         model.eval()
         w, layout = cfg.window, model.layout
         poses = torch.zeros(w, 72)

@@ -141,28 +141,21 @@ def test_canonical_heading_faces_forward_and_keeps_the_body():
                                atol=1e-4, rtol=0)
 
 
-def test_heading_and_anchor_train_the_predictor_in_the_dancers_frame():
-    """With canonical_heading and global_anchor the true paths are in each dancer's own frame (so
-    turning the whole group about the origin changes no loss term), and the anchor's projection,
-    zero at first, is trained."""
+def test_heading_trains_the_predictor_in_the_dancers_frame():
+    """With canonical_heading the true paths are in each dancer's own frame, so turning the whole
+    group about the origin changes neither them nor the canonical motion."""
     from troupe import skeleton
-    from troupe.model.global_motion import anchor_features
 
-    cfg = dataclasses.replace(SMALL, canonical_heading=True, global_anchor=True, dropout=0.0)
+    cfg = dataclasses.replace(SMALL, canonical_heading=True, dropout=0.0)
     model = PDVAE(cfg)
     motion, music = _batch(cfg)
     layout = model.layout
     out = model(motion, music, generator=torch.Generator().manual_seed(0))
-    turned = model(turn_motion(motion, layout, torch.full((2, 3), 1.1)),
-                   music, generator=torch.Generator().manual_seed(0))
+    turned = model(turn_motion(motion, layout, torch.full((2, 3), 1.1)), music, generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(turned.root_path, out.root_path, atol=1e-4, rtol=0)
     torch.testing.assert_close(turned.target, out.target, atol=1e-3, rtol=0)
     res = pdvae_loss(model, out, torch.ones(2, 3, dtype=torch.bool), TINY.loss, step=0)
     res.total.backward()
-    assert model.global_motion.anchor_in.weight.grad.abs().sum() > 0
-    # the anchor: the start position turned into the dancer's frame, and its heading
-    a = anchor_features(torch.tensor([[1.0, 0.0]]), torch.tensor([torch.pi / 2]))
-    torch.testing.assert_close(a, torch.tensor([[0.0, 1.0, 1.0, 0.0]]), atol=1e-6, rtol=0)
     assert skeleton.turn_floor(torch.tensor([0.0, 1.0]), torch.tensor(torch.pi / 2)).allclose(
         torch.tensor([1.0, 0.0]), atol=1e-6)
 

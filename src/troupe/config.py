@@ -74,15 +74,6 @@ class ModelConfig:
       keeps its absolute heading, which a window decoded on its own cannot know: a dancer who
       has turned to face the back must be decoded facing the back, and the decoder learns the
       mean heading instead (checkpoints/README.md).
-    * ``global_anchor``: the global motion predictor also reads where each dancer stands on the
-      stage at its window's start, in the frame it is decoded in
-      (:func:`troupe.model.global_motion.anchor_features`; a zero-initialised projection added to
-      its queries, as ``global_music``'s). Without it the predictor knows only its window's local
-      motion and its neighbours' paths relative to it, so generation integrates its velocities
-      open loop over the whole song and any bias adds up: the shipped model's group moved 2.9 m
-      one way in 60 s (every dancer alike; without sway, beat snap, foot locking or the
-      collision passes the same). The data's groups travel between formations and stay on the
-      stage, which a predictor that knows where it stands can learn.
     """
 
     width: int = 512
@@ -110,7 +101,6 @@ class ModelConfig:
     mode_group: bool = False
     mode_scale: float = 1.0
     canonical_heading: bool = False
-    global_anchor: bool = False
 
 
 @dataclass(frozen=True)

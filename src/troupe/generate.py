@@ -45,7 +45,7 @@ from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
 from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes, key_paths,
                              section_times)
-from troupe.model.global_motion import anchor_features, integrate_home, root_bounce, root_sway
+from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.modes import model_draws, sample_modes
 from troupe.model.pdvae import PDVAE, turn_motion, window_heading
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
@@ -376,12 +376,8 @@ class DanceGenerator:
                         decoded = skeleton.heading_of(skeleton.sixd_to_matrix(raw[..., r0:r0 + 6]))  # (c, w)
                         turn = torch.from_numpy(headings[chunk, join - prev_start]) - decoded[:, join - s]
                         nb = skeleton.turn_floor(nb, -turn[:, None, None])  # the neighbours in its frame
-                    anchor = None
-                    if self.cfg.global_anchor:  # where it stands, in the frame it was decoded in
-                        anchor = anchor_features(torch.from_numpy(start_xz[chunk]), turn)[None]
                     with self._precision(bf16):
-                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None], emb,
-                                                   anchor)
+                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None], emb)
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
                     if sway:  # the predictor's travel and height plus the fast part of the decoder's root

@@ -20,7 +20,6 @@ from torch import nn
 from troupe.config import ModelConfig
 from troupe.model.layers import DecoderBlock, fp32_layer, sinusoidal_positions
 from troupe.motion import MotionLayout
-from troupe.skeleton import turn_floor
 
 
 def local_blocks(layout: MotionLayout) -> list[slice]:
@@ -137,19 +136,6 @@ def root_bounce(height: torch.Tensor, fps: int, window_s: float = SWAY_WINDOW_S,
     return _fast_part(h, fps, window_s).squeeze(-1)
 
 
-#: Size of :func:`anchor_features`.
-ANCHOR_DIM = 4
-
-
-def anchor_features(start_xz: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
-    """Where a dancer stands on the stage at its window's start, as the predictor reads it with
-    ``ModelConfig.global_anchor``: its floor position (..., 2) m from the stage origin, turned into
-    the frame its window is decoded in (by minus its ``heading`` (...) radians; 0 without
-    ``canonical_heading``), then the sine and cosine of that heading -> (..., 4)."""
-    return torch.cat((turn_floor(start_xz, -heading), torch.sin(heading)[..., None], torch.cos(heading)[..., None]),
-                     -1)
-
-
 class NeighbourEncoder(nn.Sequential):
     """Flattened neighbour trajectory (t * 2) -> a ``out`` vector: a 5-layer MLP (the paper's)."""
 
@@ -177,18 +163,13 @@ class GlobalMotionPredictor(nn.Module):
         if self.music_in is not None:  # starts as a no-op: see ModelConfig.global_music
             nn.init.zeros_(self.music_in.weight)
             nn.init.zeros_(self.music_in.bias)
-        self.anchor_in = nn.Linear(ANCHOR_DIM, cfg.width) if cfg.global_anchor else None
-        if self.anchor_in is not None:  # starts as a no-op, as music_in: see ModelConfig.global_anchor
-            nn.init.zeros_(self.anchor_in.weight)
-            nn.init.zeros_(self.anchor_in.bias)
         self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout)
                                     for _ in range(cfg.global_blocks))
         self.norm = nn.LayerNorm(cfg.width)
         self.head = nn.Linear(cfg.width, 3)  # vx, vz (m/s), height (m)
 
     def forward(self, local: torch.Tensor, phase: torch.Tensor, neighbours: torch.Tensor,
-                neighbour_mask: torch.Tensor, music: torch.Tensor | None = None,
-                anchor: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                neighbour_mask: torch.Tensor, music: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Predict the root path of each dancer.
 
         Args:
@@ -199,8 +180,6 @@ class GlobalMotionPredictor(nn.Module):
             neighbour_mask: (..., k) True where a neighbour exists.
             music: the track's music embedding (b, t, c), needed with ``global_music`` (``local``
                 then has the dancers' dim: (b, n, t, motion_dim)); ignored without it.
-            anchor: :func:`anchor_features` of each dancer's window start (..., 4), needed with
-                ``global_anchor``; ignored without it.
         Returns:
             horizontal velocity (..., t, 2) m/s and root height (..., t) m.
         """
@@ -213,10 +192,6 @@ class GlobalMotionPredictor(nn.Module):
             if music is None:
                 raise ValueError("this global motion predictor reads the music embedding: pass music")
             h = h + fp32_layer(self.music_in, music).unsqueeze(-3)  # (b, t, c) -> (b, 1, t, c) over dancers
-        if self.anchor_in is not None:
-            if anchor is None:
-                raise ValueError("this global motion predictor reads where each dancer stands: pass anchor")
-            h = h + fp32_layer(self.anchor_in, anchor).unsqueeze(-2)  # one vector per dancer, every frame
         mem_phase = fp32_layer(self.phase_in, phase.flatten(-2))  # (..., t, c)
         mem_phase = mem_phase + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         nb = fp32_layer(self.neighbour_in, fp32_layer(self.neighbours, neighbours.flatten(-2)))  # (..., k, c)

@@ -24,7 +24,7 @@ from troupe import skeleton
 from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
-from troupe.model.global_motion import GlobalMotionPredictor, anchor_features, root_bounce, training_neighbours
+from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
 from troupe.model.modes import ModeParams, model_draws, sample_modes
@@ -190,12 +190,10 @@ class PDVAE(nn.Module):
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
         root_path = root_xz - root_xz[..., :1, :]
-        heading = torch.zeros(motion.shape[:2], device=motion.device)
         if self.cfg.canonical_heading:  # paths in each dancer's own frame, as its local motion is
             heading = window_heading(motion, self.layout)
             root_path = skeleton.turn_floor(root_path, -heading[..., None])
             nb = skeleton.turn_floor(nb, -heading[..., None, None])
-        anchor = anchor_features(root_xz[..., 0, :], heading) if self.cfg.global_anchor else None
         phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
         local, bounce = target, 0.0
         if global_from_recon > 0:
@@ -214,7 +212,7 @@ class PDVAE(nn.Module):
             phase = torch.where(free[..., None, None, None],
                                 phase_features(z_free, torch.arange(t, device=motion.device)), phase)
             bounce = torch.where(free[..., None], self._decoded_bounce(fed), bounce)
-        velocity, height = self.global_motion(local, phase, nb, nb_ok, emb, anchor)
+        velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
