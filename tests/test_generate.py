@@ -397,44 +397,6 @@ def test_the_shipped_model_redances_an_encoded_dance_closely(tmp_path, monkeypat
     assert body_error(redanced.joints) < 0.9 * body_error(sampled.joints)
 
 
-def test_canonical_heading_carries_a_turn_from_window_to_window(checkpoint, song):
-    """A model with canonical_heading decodes every window facing +z; generation turns each to the
-    heading its dancer has reached, so a steady spin decoded in every window adds up over the
-    track (12 s at 90 degrees a second: about 1080 degrees), where the absolute headings of a model
-    without it would start over in every window."""
-    import dataclasses
-
-    from troupe.metrics.motion import heading, root_rotations
-    from troupe.model.pdvae import PDVAE
-
-    base = DanceGenerator.from_checkpoint(checkpoint)
-    rate = np.radians(90.0)  # rad/s
-
-    def spinning(canonical: bool) -> np.ndarray:
-        cfg = dataclasses.replace(base.cfg, canonical_heading=canonical)
-        model = PDVAE(cfg)
-        model.load_state_dict(base.model.state_dict())
-        model.eval()
-        w, layout = cfg.window, model.layout
-        poses = torch.zeros(w, 72)
-        poses[:, 1] = rate * torch.arange(w) / cfg.fps
-        trans = torch.zeros(w, 3)
-        trans[:, 1] = 0.9
-        frames = model.motion_norm.normalize(layout.pack(poses, trans))
-        model.decoder.forward = lambda curve, kv: frames.expand(*curve.shape[:-2], *frames.shape)
-        gen = DanceGenerator(model)
-        dance = gen.generate(song, dancers=2, seed=0, foot_lock=False, beat_snap=False, sway=False,
-                             precision="fp32")
-        return np.degrees(heading(root_rotations(dance.smpl_poses)))  # (n, t) unwrapped
-
-    turned = spinning(True)
-    seconds = turned.shape[1] / base.cfg.fps
-    np.testing.assert_allclose(turned[:, -1] - turned[:, 0], 90.0 * (seconds - 1 / base.cfg.fps), rtol=0.03)
-    assert np.abs(turned[:, 0]).max() < 1.0  # everyone starts facing +z
-    absolute = spinning(False)
-    assert (absolute.max(1) - absolute.min(1)).max() < 0.5 * (turned.max(1) - turned.min(1)).min()
-
-
 def test_integrating_on_a_leash_settles_near_home():
     """integrate_home: a constant velocity settles |v| tau from home; at zero velocity a dancer
     put 1 m off goes back; the plain integral drifts on without end."""

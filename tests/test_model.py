@@ -8,7 +8,7 @@ from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
 from troupe.model.losses import (above_lowest_foot, energy_error, floor_relative, pdvae_loss, pose_range_error,
                                  sway_relative)
-from troupe.model.pdvae import PDVAE, canonicalize, turn_motion
+from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
 from troupe.skeleton import lowest_foot_height
 
@@ -106,58 +106,6 @@ def test_canonical_root_starts_at_the_floor_origin():
     torch.testing.assert_close(root[..., 0, [0, 2]], torch.zeros(2, 3, 2))
     torch.testing.assert_close(root[..., 1], motion[..., layout.slices["root_trans"]][..., 1])
     assert not torch.equal(canon, motion)  # the input was not modified in place
-
-
-def test_canonical_heading_faces_forward_and_keeps_the_body():
-    """With heading, every window faces +z on its first frame, and turning the raw frames is what
-    turning the body is: the packed layout of the turned SMPL motion."""
-    from troupe import skeleton
-    from troupe.model.pdvae import turn_motion, window_heading
-
-    layout = MotionLayout()
-    g = torch.Generator().manual_seed(3)
-    poses = 0.3 * torch.randn(2, 3, 10, 72, generator=g)
-    poses[..., 1] = torch.linspace(-3, 3, 6).reshape(2, 3, 1)  # root yaws far from facing +z
-    trans = torch.randn(2, 3, 10, 3, generator=g)
-    motion = layout.pack(poses, trans)
-    canon = canonicalize(motion, layout, heading=True)
-    torch.testing.assert_close(window_heading(canon, layout), torch.zeros(2, 3), atol=1e-5, rtol=0)
-    root = canon[..., layout.slices["root_trans"]]
-    torch.testing.assert_close(root[..., 0, [0, 2]], torch.zeros(2, 3, 2), atol=1e-5, rtol=0)
-    # turning the packed frames equals packing the turned body
-    angle = torch.tensor([[0.5, -2.0, 3.0], [1.0, 0.0, -0.7]])
-    turned = turn_motion(motion, layout, angle)
-    mat = skeleton.yaw_matrix(angle[..., None]) @ skeleton.axis_angle_to_matrix(poses[..., :3])
-    poses2 = poses.clone()
-    poses2[..., :3] = skeleton.matrix_to_axis_angle(mat)
-    trans2 = trans.clone()
-    trans2[..., [0, 2]] = skeleton.turn_floor(trans[..., [0, 2]], angle[..., None])
-    expect = layout.pack(poses2, trans2)
-    sl = layout.slices
-    for name in ("root_trans", "rot6d", "positions", "velocities", "contacts"):
-        torch.testing.assert_close(turned[..., sl[name]], expect[..., sl[name]], atol=2e-4, rtol=0)
-    torch.testing.assert_close(window_heading(turned, layout),
-                               torch.remainder(window_heading(motion, layout) + angle + torch.pi, 2 * torch.pi) - torch.pi,
-                               atol=1e-4, rtol=0)
-
-
-def test_heading_trains_the_predictor_in_the_dancers_frame():
-    """With canonical_heading the true paths are in each dancer's own frame, so turning the whole
-    group about the origin changes neither them nor the canonical motion."""
-    from troupe import skeleton
-
-    cfg = dataclasses.replace(SMALL, canonical_heading=True, dropout=0.0)
-    model = PDVAE(cfg)
-    motion, music = _batch(cfg)
-    layout = model.layout
-    out = model(motion, music, generator=torch.Generator().manual_seed(0))
-    turned = model(turn_motion(motion, layout, torch.full((2, 3), 1.1)), music, generator=torch.Generator().manual_seed(0))
-    torch.testing.assert_close(turned.root_path, out.root_path, atol=1e-4, rtol=0)
-    torch.testing.assert_close(turned.target, out.target, atol=1e-3, rtol=0)
-    res = pdvae_loss(model, out, torch.ones(2, 3, dtype=torch.bool), TINY.loss, step=0)
-    res.total.backward()
-    assert skeleton.turn_floor(torch.tensor([0.0, 1.0]), torch.tensor(torch.pi / 2)).allclose(
-        torch.tensor([1.0, 0.0]), atol=1e-6)
 
 
 def test_paper_preset_forward_backward_on_a_small_batch():

@@ -67,13 +67,6 @@ class ModelConfig:
       which per-dancer draws average out, but at full scale sends the pelvises sideways; at 0.5 it is
       better than the paper's prior on two held-out sets, worse on a third and the validation split:
       not shipped.
-    * ``canonical_heading``: each training window is also turned about the vertical so that the
-      root faces +z on its first frame (:func:`troupe.model.pdvae.canonicalize`), and the global
-      motion predictor's paths and neighbours are in that frame; generation turns each decoded
-      window to the heading the dancer has reached (:mod:`troupe.generate`). Without it a window
-      keeps its absolute heading, which a window decoded on its own cannot know: a dancer who
-      has turned to face the back must be decoded facing the back, and the decoder learns the
-      mean heading instead (checkpoints/README.md).
     """
 
     width: int = 512
@@ -100,7 +93,6 @@ class ModelConfig:
     prior_bank: int = 0
     mode_group: bool = False
     mode_scale: float = 1.0
-    canonical_heading: bool = False
 
 
 @dataclass(frozen=True)

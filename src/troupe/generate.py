@@ -47,7 +47,7 @@ from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_pat
                              section_times)
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.modes import model_draws, sample_modes
-from troupe.model.pdvae import PDVAE, turn_motion, window_heading
+from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
 from troupe.separation import resolve_collisions, separate_bodies
@@ -263,8 +263,8 @@ class DanceGenerator:
         feats = torch.from_numpy(np.ascontiguousarray(music.features, dtype=np.float32))
         out = []
         for s in window_starts(t, w):
-            target = model.motion_norm.normalize(model.canonical(model.layout.pack(poses[:, s:s + w],
-                                                                                 trans[:, s:s + w])))
+            target = model.motion_norm.normalize(canonicalize(model.layout.pack(poses[:, s:s + w], trans[:, s:s + w]),
+                                                              model.layout))
             emb = model.embed_music(feats[None, s:s + w])
             out.append(model.encoder(target[None], emb).sample(scale=0.0).index(0))
         return out
@@ -325,10 +325,6 @@ class DanceGenerator:
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
-        # with canonical_heading each window is decoded facing +z and turned to the heading its dancer
-        # has reached: the heading (n, w) of the previous window's frames, turned (everyone starts facing +z)
-        turning = self.cfg.canonical_heading
-        headings, prev_start = np.zeros((n, w), np.float32), 0
         log.info("generating %d dancer%s x %.1f s in %d windows", n, "s" * (n != 1), total / self.cfg.fps, len(starts))
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
@@ -350,11 +346,7 @@ class DanceGenerator:
                                 offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
                                 amp_log_std=prior.amp_log_std.expand(n, -1),
                                 shift_log_std=prior.shift_log_std.expand(n, -1))
-            # the middle of this window's overlap with the previous one: where their phases join
-            # (window_shift), their cross-fade is even, and the heading is handed on
-            join = (s + prev[1] + w) // 2 if prev is not None else 0
             prev = (z, s)
-            next_headings = np.zeros((n, w), np.float32)
             # positions at the window start are final (all earlier windows are blended in)
             start_xz = root_xz[:, s]
             colours = colour_graph(start_xz, self.cfg.neighbours)
@@ -368,26 +360,16 @@ class DanceGenerator:
                     tick = time.perf_counter()
                     with self._precision(bf16):
                         local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
-                    raw = model.motion_norm.denormalize(local)[0]
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
-                    turn = torch.zeros(len(chunk))
-                    if turning:  # this window's turn: to the heading reached where the two windows join
-                        r0 = rot_slice.start
-                        decoded = skeleton.heading_of(skeleton.sixd_to_matrix(raw[..., r0:r0 + 6]))  # (c, w)
-                        turn = torch.from_numpy(headings[chunk, join - prev_start]) - decoded[:, join - s]
-                        nb = skeleton.turn_floor(nb, -turn[:, None, None])  # the neighbours in its frame
                     with self._precision(bf16):
                         v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None], emb)
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
+                    raw = model.motion_norm.denormalize(local)[0]
                     if sway:  # the predictor's travel and height plus the fast part of the decoder's root
                         decoder_root = raw[..., root_slice]
                         v = v + root_sway(decoder_root[..., [0, 2]], self.cfg.fps)[None]
                         h = h + root_bounce(decoder_root[..., 1], self.cfg.fps)[None]
-                    if turning:  # the window, its travel included, into the world
-                        raw = turn_motion(raw, model.layout, turn)
-                        v = skeleton.turn_floor(v, turn[None, :, None])
-                        next_headings[chunk] = (decoded + turn[:, None]).numpy()
                     wt = torch.from_numpy(weights[wi])[None, :, None]
                     rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
@@ -397,7 +379,6 @@ class DanceGenerator:
                                                    torch.from_numpy(home[chunk, s:s + w]), self.cfg.fps).numpy()
                     if spilled:  # hand back this chunk's pages now, not after the whole window
                         spill.release(rot6d, contacts)
-            headings, prev_start = next_headings, s
             end = starts[wi + 1] if wi + 1 < len(starts) else frames
             if end < frames:  # one frame more: the next window starts from it
                 end += 1

@@ -146,6 +146,7 @@ def _model_phase(root: Path, checkpoint: str, split: str):
     import torch
 
     from troupe.data import gdance
+    from troupe.model.pdvae import canonicalize
     from troupe.model.phase import phase_features
     from troupe.checkpoint import load_checkpoint
 
@@ -159,7 +160,7 @@ def _model_phase(root: Path, checkpoint: str, split: str):
                                        torch.from_numpy(seq.root_trans[:, s:s + w]))[None]
             music = torch.from_numpy(seq.music.features[s:s + w])[None]
             with torch.no_grad():
-                z = model.encoder(model.motion_norm.normalize(model.canonical(motion)),
+                z = model.encoder(model.motion_norm.normalize(canonicalize(motion, model.layout)),
                                   model.embed_music(music))
                 per_window.append(phase_features(z, torch.arange(w))[0].flatten(-2).numpy())  # (n, w, 2d)
         for dancer in np.concatenate(per_window, axis=1):

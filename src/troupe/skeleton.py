@@ -113,28 +113,6 @@ def matrix_to_6d(mat: torch.Tensor) -> torch.Tensor:
     return mat[..., :2, :].reshape(*mat.shape[:-2], 6)
 
 
-def heading_of(mat: torch.Tensor) -> torch.Tensor:
-    """Heading (...) radians of rotation matrices (..., 3, 3): the yaw of the body's z axis, 0 facing +z,
-    positive turning it towards +x (the convention of :func:`yaw_matrix`)."""
-    return torch.atan2(mat[..., 0, 2], mat[..., 2, 2])
-
-
-def yaw_matrix(angle: torch.Tensor) -> torch.Tensor:
-    """Rotations (..., 3, 3) about the vertical (+y) axis by ``angle`` (...) radians."""
-    c, s = torch.cos(angle), torch.sin(angle)
-    one, zero = torch.ones_like(angle), torch.zeros_like(angle)
-    return torch.stack((torch.stack((c, zero, s), -1), torch.stack((zero, one, zero), -1),
-                        torch.stack((-s, zero, c), -1)), -2)
-
-
-def turn_floor(xz: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Floor vectors (..., 2) as (x, z) turned about the vertical by ``angle`` (broadcast to ``xz[..., 0]``)
-    radians, as :func:`yaw_matrix` turns (x, 0, z)."""
-    c, s = torch.cos(angle), torch.sin(angle)
-    x, z = xz[..., 0], xz[..., 1]
-    return torch.stack((c * x + s * z, c * z - s * x), -1)
-
-
 def sixd_to_matrix(d6: torch.Tensor) -> torch.Tensor:
     """6D (..., 6) -> rotation matrices (..., 3, 3) by Gram-Schmidt (any 6 numbers give a rotation)."""
     a1, a2 = d6[..., :3], d6[..., 3:]

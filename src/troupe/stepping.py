@@ -100,7 +100,8 @@ def _heading(root_rot: np.ndarray) -> np.ndarray:
 
 
 def _turn(xz: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Floor vectors (..., 2) turned by ``angle`` (...) radians (as troupe.skeleton.turn_floor)."""
+    """Floor vectors (..., 2) as (x, z) turned about the vertical by ``angle`` (...) radians, as a root
+    yaw of that angle turns the body: +z, (0, 1), goes to (sin, cos)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.stack((c * xz[..., 0] + s * xz[..., 1], c * xz[..., 1] - s * xz[..., 0]), -1)
 

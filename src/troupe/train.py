@@ -38,7 +38,7 @@ from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
-from troupe.model.pdvae import PDVAE, PDVAEOutput, check_parts
+from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize, check_parts
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +168,7 @@ def fit_normalizers(model: PDVAE, dataset: GroupWindowDataset, max_windows: int 
     g = torch.Generator().manual_seed(seed)
     pick = torch.randperm(len(dataset), generator=g)[:max_windows].tolist()
     items = collate([dataset[i] for i in pick])
-    model.motion_norm.fit(model.canonical(items["motion"]), items["mask"][..., None].expand(
+    model.motion_norm.fit(canonicalize(items["motion"], model.layout), items["mask"][..., None].expand(
         *items["mask"].shape, items["motion"].shape[2]))
     model.music_norm.fit(items["music"])
 

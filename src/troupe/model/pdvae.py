@@ -5,10 +5,8 @@ decoder -> reconstruction. Inference: p(z | a) once per track, then one sample o
 per dancer, decoded in batches (see :meth:`PDVAE.sample`).
 
 The model works on *canonical* local motion: each dancer's root path starts at the
-floor origin (x = z = 0 at the window's first frame) and, with
-``ModelConfig.canonical_heading``, faces +z there; placing dancers in the world (and, with
-it, carrying each dancer's heading from window to window) is generation's, with the global
-motion predictor, whose paths are then in the dancer's own frame too. Normalisers for motion and music are buffers,
+floor origin (x = z = 0 at the window's first frame); placing dancers in the world
+is the global motion predictor's job. Normalisers for motion and music are buffers,
 so they travel in the state dict.
 Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
 """
@@ -20,7 +18,6 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from troupe import skeleton
 from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
@@ -59,45 +56,13 @@ class PDVAEOutput:
     global_free: torch.Tensor | None = None
 
 
-def window_heading(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
-    """Raw frames (..., t, d) -> the root's heading (...) radians on the first frame
-    (:func:`troupe.skeleton.heading_of`)."""
-    rot = layout.slices["rot6d"]
-    return skeleton.heading_of(skeleton.sixd_to_matrix(motion[..., 0, rot.start:rot.start + 6]))
-
-
-def turn_motion(motion: torch.Tensor, layout: MotionLayout, angle: torch.Tensor) -> torch.Tensor:
-    """Raw frames (..., t, d) turned about the vertical through the floor origin by ``angle`` (...)
-    radians: the root's position and rotation, and the pelvis-relative joint positions and
-    velocities (the other joints' rotations are local, the contacts do not turn). A new tensor."""
-    sl = layout.slices
-    out = motion.clone()
-    a = angle[..., None]  # over frames
-    root = motion[..., sl["root_trans"]]
-    out[..., sl["root_trans"].start] = skeleton.turn_floor(root[..., [0, 2]], a)[..., 0]
-    out[..., sl["root_trans"].start + 2] = skeleton.turn_floor(root[..., [0, 2]], a)[..., 1]
-    r0 = slice(sl["rot6d"].start, sl["rot6d"].start + 6)
-    mat = skeleton.yaw_matrix(a) @ skeleton.sixd_to_matrix(motion[..., r0])
-    out[..., r0] = skeleton.matrix_to_6d(mat)
-    for name in ("positions", "velocities"):
-        block = motion[..., sl[name]].reshape(*motion.shape[:-1], skeleton.NUM_JOINTS, 3)
-        turned = block.clone()
-        turned[..., [0, 2]] = skeleton.turn_floor(block[..., [0, 2]], a[..., None])
-        out[..., sl[name]] = turned.flatten(-2)
-    return out
-
-
-def canonicalize(motion: torch.Tensor, layout: MotionLayout, heading: bool = False) -> torch.Tensor:
-    """Raw frames (..., t, d) with each root path moved to start at x = z = 0 and, with ``heading``,
-    turned so that the root faces +z on the first frame (:data:`ModelConfig.canonical_heading`).
-    Returns a new tensor."""
+def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
+    """Raw frames (..., t, d) with each root path moved to start at x = z = 0. Returns a new tensor."""
     root = layout.slices["root_trans"]
     out = motion.clone()
     start = motion[..., :1, root.start:root.stop].clone()
     start[..., 1] = 0.0  # keep the height
     out[..., root.start:root.stop] = motion[..., root.start:root.stop] - start
-    if heading:
-        out = turn_motion(out, layout, -window_heading(motion, layout))
     return out
 
 
@@ -171,7 +136,7 @@ class PDVAE(nn.Module):
         t = motion.shape[-2]
         if t != self.cfg.window or music.shape[-2] != t:
             raise ValueError(f"expected windows of {self.cfg.window} frames, got motion {t} and music {music.shape[-2]}")
-        target = self.motion_norm.normalize(self.canonical(motion))
+        target = self.motion_norm.normalize(canonicalize(motion, self.layout))
         emb = self.embed_music(music)
         posterior = self.encoder(target, emb)
         prior, modes = self.prior.with_modes(emb)
@@ -189,11 +154,6 @@ class PDVAE(nn.Module):
         root_xz = root[..., [0, 2]]
         mask = torch.ones(motion.shape[:2], dtype=torch.bool, device=motion.device) if mask is None else mask
         nb, nb_ok = training_neighbours(root_xz, mask, self.cfg.neighbours, generator)
-        root_path = root_xz - root_xz[..., :1, :]
-        if self.cfg.canonical_heading:  # paths in each dancer's own frame, as its local motion is
-            heading = window_heading(motion, self.layout)
-            root_path = skeleton.turn_floor(root_path, -heading[..., None])
-            nb = skeleton.turn_floor(nb, -heading[..., None, None])
         phase = phase_features(z, torch.arange(t, device=motion.device)).detach()
         local, bounce = target, 0.0
         if global_from_recon > 0:
@@ -216,13 +176,8 @@ class PDVAE(nn.Module):
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
-                           root_path=root_path, root_y=root[..., 1], prior_recon=prior_recon,
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
                            prior_modes=modes, global_free=free)
-
-    def canonical(self, motion: torch.Tensor) -> torch.Tensor:
-        """Raw frames (..., t, d) -> the canonical motion this model encodes and decodes (raw, not
-        normalised): :func:`canonicalize`, turned to face +z with ``ModelConfig.canonical_heading``."""
-        return canonicalize(motion, self.layout, self.cfg.canonical_heading)
 
     def _decoded_bounce(self, decoded: torch.Tensor) -> torch.Tensor:
         """The bounce (b, m, t) m generation adds to the predictor's height: :func:`root_bounce` of a
