@@ -59,7 +59,7 @@ def draw_paths(dance, keys: Keyframes, path: str) -> None:
     markers = "os^Dv"
     for k, (t, pos) in enumerate(zip(keys.times, keys.positions)):
         ax.scatter(pos[:, 0], pos[:, 1], s=70, facecolors="none", edgecolors="k", marker=markers[k % len(markers)],
-                   label=f"keyframe at {t:g} s")
+                   label=f"keyframe at {t:.3g} s")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
