@@ -43,7 +43,7 @@ from troupe.choreography import Choreography, file_sha256
 from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generation_windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
-from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes, key_paths,
+from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes,
                              section_times)
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.modes import model_draws, sample_modes
@@ -319,9 +319,9 @@ class DanceGenerator:
         vel = np.zeros((n, frames, 2), np.float32)
         root_xz = np.zeros((n, frames, 2), np.float32)
         root_xz[:, 0] = pos0
-        # where each dancer belongs over the song: its place, or the keyframes' path (integrate_home)
-        home = (key_paths(keys, self.cfg.fps, frames) if keys is not None
-                else np.broadcast_to(pos0[:, None].astype(np.float32), (n, frames, 2)))
+        # where each dancer belongs (integrate_home): its place; keyframes are followed after (follow_paths),
+        # so that dancers with one latent keep paths of one shape, whatever their keyframes
+        home = np.broadcast_to(pos0[:, None].astype(np.float32), (n, frames, 2))
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None

@@ -284,12 +284,6 @@ def _interpolate(values: np.ndarray, frames_at: np.ndarray, t: int) -> np.ndarra
     return np.moveaxis(out, 0, 1)
 
 
-def key_paths(keys: Keyframes, fps: int, frames: int) -> np.ndarray:
-    """The floor paths (n, t, 2) m the keyframes ask for alone: through every keyframe at its time,
-    easing (smoothstep) from one to the next, the first held before and the last after."""
-    return _interpolate(keys.positions, keyframe_frames(keys, fps, frames), frames).astype(np.float32)
-
-
 def follow_paths(root_xz: np.ndarray, keys: Keyframes, fps: int) -> np.ndarray:
     """Floor paths (n, t, 2) corrected to pass through every keyframe (module docstring)."""
     n, t, _ = root_xz.shape
