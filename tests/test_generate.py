@@ -405,7 +405,7 @@ def test_integrating_on_a_leash_settles_near_home():
     fps, t = 30, 30 * 60
     v = torch.zeros(1, t, 2)
     v[..., 0] = 0.05  # 5 cm/s: the shipped model's bias on one song
-    home = torch.zeros(1, t, 2)
+    home = torch.zeros(1, 2)
     leashed = integrate_home(torch.zeros(1, 2), v, home, fps)
     assert leashed[0, -1, 0] == pytest.approx(0.05 * HOME_TAU_S, rel=0.02)
     assert integrate(torch.zeros(1, 2), v, fps)[0, -1, 0] == pytest.approx(0.05 * (t - 1) / fps)

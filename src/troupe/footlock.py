@@ -298,11 +298,12 @@ def _above_floor(target: np.ndarray, weight: np.ndarray, joints: np.ndarray,
     where needed; a free leg whose joint would sink (after the pelvis ``drop`` (n, t)) is solved to
     its own ankle raised by as much. The IK keeps the foot's orientation, so the toe moves with
     the ankle. ``joints`` (n, t, 24, 3) before the drop."""
-    ankles = joints[:, :, [leg[2] for leg in LEGS]] - np.stack((0 * drop, drop, 0 * drop), -1)[:, :, None]
-    below_ankle = ankles[..., 1] - np.minimum(ankles[..., 1], joints[:, :, [leg[3] for leg in LEGS], 1] - drop[..., None])
-    solved = weight > 0
-    where = np.where(solved[..., None], target, ankles)
-    lift = np.maximum(below_ankle - where[..., 1], 0.0)  # how far the lowest joint is under the floor
+    ankles = joints[:, :, [leg[2] for leg in LEGS]].copy()  # (n, t, 2, 3), lowered with the pelvis
+    ankles[..., 1] -= drop[..., None]
+    # how far each leg's lowest joint lies below its ankle (the toe's drop, 0 when the toe is higher)
+    under = np.maximum(joints[:, :, [leg[2] for leg in LEGS], 1] - joints[:, :, [leg[3] for leg in LEGS], 1], 0.0)
+    where = np.where((weight > 0)[..., None], target, ankles)
+    lift = np.maximum(under - where[..., 1], 0.0)  # how far the lowest joint is under the floor
     sink = lift > 0
     if not sink.any():
         return target, weight

@@ -321,7 +321,7 @@ class DanceGenerator:
         root_xz[:, 0] = pos0
         # where each dancer belongs (integrate_home): its place; keyframes are followed after (follow_paths),
         # so that dancers with one latent keep paths of one shape, whatever their keyframes
-        home = np.broadcast_to(pos0[:, None].astype(np.float32), (n, frames, 2))
+        home = torch.from_numpy(np.asarray(pos0, np.float32))
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
@@ -375,15 +375,14 @@ class DanceGenerator:
                     contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
                     height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
                     vel[chunk, s:s + w] += (v[0] * wt).numpy()
-                    win_xz[chunk] = integrate_home(torch.from_numpy(start_xz[chunk]), v[0],
-                                                   torch.from_numpy(home[chunk, s:s + w]), self.cfg.fps).numpy()
+                    win_xz[chunk] = integrate_home(torch.from_numpy(start_xz[chunk]), v[0], home[chunk],
+                                                   self.cfg.fps).numpy()
                     if spilled:  # hand back this chunk's pages now, not after the whole window
                         spill.release(rot6d, contacts)
             end = starts[wi + 1] if wi + 1 < len(starts) else frames
             if end < frames:  # one frame more: the next window starts from it
                 end += 1
-            root_xz[:, s:end] = integrate_home(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]),
-                                               torch.from_numpy(np.ascontiguousarray(home[:, s:end])),
+            root_xz[:, s:end] = integrate_home(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]), home,
                                                self.cfg.fps).numpy()
             spill.release(rot6d, contacts)
             bar.update(1)

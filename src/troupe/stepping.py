@@ -48,14 +48,18 @@ LATERAL_M = (0.04, 0.25)
 FORWARD_M = 0.12
 
 
-def travel_segments(root_xz: np.ndarray, fps: float) -> list[tuple[int, int]]:
-    """Frame ranges [a, b) where a floor path (t, 2) m travels (module docstring)."""
-    t = len(root_xz)
-    if t < 3:
-        return []
+def smoothed_speed(root_xz: np.ndarray, fps: float) -> np.ndarray:
+    """Speed (t,) m/s of a floor path (t, 2) m smoothed over 1 s."""
     smooth = uniform_filter1d(np.asarray(root_xz, np.float64), size=max(1, int(round(fps))), axis=0, mode="nearest")
-    speed = np.linalg.norm(np.gradient(smooth, axis=0), axis=-1) * fps
-    moving = speed > TRAVEL_SPEED
+    return np.linalg.norm(np.gradient(smooth, axis=0), axis=-1) * fps
+
+
+def travel_segments(root_xz: np.ndarray, fps: float, speed: np.ndarray | None = None) -> list[tuple[int, int]]:
+    """Frame ranges [a, b) where a floor path (t, 2) m travels (module docstring); ``speed``: its
+    :func:`smoothed_speed`, if already known."""
+    if len(root_xz) < 3:
+        return []
+    moving = (smoothed_speed(root_xz, fps) if speed is None else speed) > TRAVEL_SPEED
     gap = int(round(MERGE_GAP_S * fps))
     if gap > 0:
         moving = binary_closing(np.concatenate(([False] * gap, moving, [False] * gap)),
@@ -132,9 +136,8 @@ def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle
     xz = root[:, [0, 2]].astype(np.float64)
     heading = np.unwrap(_heading(root_rot))
     frames = np.arange(t, dtype=np.float64)
-    smooth = uniform_filter1d(xz, size=max(1, int(round(fps))), axis=0, mode="nearest")
-    speed = np.linalg.norm(np.gradient(smooth, axis=0), axis=-1) * fps
-    for a, b in travel_segments(xz, fps):
+    speed = smoothed_speed(xz, fps)
+    for a, b in travel_segments(xz, fps, speed):
         falls = footfalls(a, b, beats, float(speed[a:b].max()), fps)
         if len(falls) < 3:
             continue

@@ -44,8 +44,8 @@ HOME_TAU_S = 2.0
 def integrate_home(start_xz: torch.Tensor, velocity_xz: torch.Tensor, home_xz: torch.Tensor, fps: int,
                    tau_s: float = HOME_TAU_S) -> torch.Tensor:
     """:func:`integrate` on a leash: floor positions (..., t, 2) from a start (..., 2), velocities
-    (..., t, 2) m/s and a home path (..., t, 2) m, where each step also goes ``1 - exp(-1 / (tau_s
-    fps))`` of the way back home (a leaky integrator).
+    (..., t, 2) m/s and a home (..., 2) m, where each step also goes ``1 - exp(-1 / (tau_s fps))``
+    of the way back home (a leaky integrator).
 
     The global motion predictor is trained to predict a window's path from the window's start;
     generation chains windows over a whole song, which no training loss sees, so a velocity
@@ -58,7 +58,7 @@ def integrate_home(start_xz: torch.Tensor, velocity_xz: torch.Tensor, home_xz: t
     keep = 1.0 - math.exp(-1.0 / (tau_s * fps))
     x, out = start_xz, [start_xz]
     for i in range(velocity_xz.shape[-2] - 1):
-        x = x + velocity_xz[..., i, :] / fps + keep * (home_xz[..., i, :] - x)
+        x = x + velocity_xz[..., i, :] / fps + keep * (home_xz - x)
         out.append(x)
     return torch.stack(out, dim=-2)
 
