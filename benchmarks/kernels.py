@@ -141,7 +141,7 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
     w = cfg.window
     g = torch.Generator().manual_seed(0)
     music = torch.randn(1, w, cfg.music_dim, generator=g)
-    prior, _, kv, emb = model.music_context(music)
+    prior, kv = model.prior_for(music)
     z = prior.per_dancer(dancers).sample(g)
     nb = torch.randn(1, dancers, cfg.neighbours, w, 2, generator=g)
     ok = torch.ones(1, dancers, cfg.neighbours, dtype=torch.bool)
@@ -153,7 +153,7 @@ def decoder_batch(model: PDVAE, dancers: int, bf16: bool):
         with precision(bf16):
             local = model.decoder(model.curve(z, w), kv).float()
         with precision(bf16):
-            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok, emb)
+            v, h = model.global_motion(local, phase_features(z, t_idx), nb, ok)
         return v.float(), h.float()
 
     return run

@@ -12,7 +12,7 @@ import torch
 from cli_helpers import assert_one_line_error, run_cli
 from troupe import __version__
 from troupe.checkpoint import load_checkpoint, read_checkpoint
-from troupe.config import preset
+from troupe.config import REMOVED, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.pdvae import PDVAE
 
@@ -140,3 +140,61 @@ def test_generate_with_an_unusable_checkpoint_is_one_line(good, tmp_path, capsys
     assert code == 2 and not (tmp_path / "dance.npz").exists()
     assert_one_line_error(err)
     assert all(word in err for word in words) and not any(word in err for word in INTERNALS), err
+
+
+def _other_value(default):
+    """A value a removed option never had by default: the other bool, or the default plus one."""
+    return (not default) if isinstance(default, bool) else default + 1
+
+
+def test_the_shipped_model_loads_though_its_config_names_removed_options():
+    """The shipped file was written with every option of docs/experiments.md at its default: it loads,
+    the keys dropped, and holds no weights of a removed part."""
+    from troupe.checkpoint import shipped_checkpoint
+
+    model, cfg, ckpt = load_checkpoint(shipped_checkpoint())
+    saved = ckpt["troupe"]["config"]
+    for section, options in REMOVED.items():
+        assert len(set(options) & set(saved[section])) >= 5  # written before the removal
+        assert not set(options) & set(getattr(cfg, section).__dataclass_fields__)
+    assert cfg.model == preset("tiny").model
+    assert set(model.state_dict()) == {k[len("model."):] for k in ckpt["state_dict"]}
+
+
+@pytest.mark.parametrize("section, name", [(s, n) for s, options in REMOVED.items() for n in options])
+def test_a_removed_option_loads_at_its_default_and_is_refused_at_any_other_value(tmp_path, section, name):
+    default = REMOVED[section][name]
+    config = preset("tiny").to_dict()
+    config[section][name] = default
+    assert TrainConfig.from_dict(config) == preset("tiny")
+    at_default = tmp_path / "old.ckpt"
+    torch.save(_checkpoint(config=config), at_default)
+    assert load_checkpoint(at_default)[1] == preset("tiny")
+    config[section][name] = _other_value(default)
+    with pytest.raises(TroupeError, match=f"config.{section}.{name} = "):
+        TrainConfig.from_dict(config)
+    other = tmp_path / "other.ckpt"
+    torch.save(_checkpoint(config=config), other)
+    message = refused(other, f"{section}.{name}", "removed", "docs/experiments.md")
+    assert "damaged" not in message
+
+
+def test_a_removed_option_is_not_taken_for_its_default_by_type_nor_in_another_section():
+    config = preset("tiny").to_dict()
+    config["model"]["mode_scale"] = True  # == 1.0 in Python, but not the float the option held
+    with pytest.raises(TroupeError, match="mode_scale"):
+        TrainConfig.from_dict(config)
+    config = preset("tiny").to_dict()
+    config["data"]["prior_modes"] = 0  # removed from model and loss, never a data option
+    with pytest.raises(TroupeError, match="unknown config.data key"):
+        TrainConfig.from_dict(config)
+
+
+def test_weights_of_a_removed_part_are_refused(tmp_path):
+    """A checkpoint whose config holds the removed options at their defaults but whose weights hold a part
+    only a removed option built (a prior-modes head) builds another model: refused, naming the tensor."""
+    ckpt = _checkpoint()
+    ckpt["state_dict"]["model.prior.modes.head.weight"] = torch.zeros(3, 64)
+    path = tmp_path / "modes.ckpt"
+    torch.save(ckpt, path)
+    refused(path, "prior.modes.head.weight", "do not match its own config")

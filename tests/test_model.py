@@ -6,11 +6,9 @@ import torch
 from troupe.config import ModelConfig, TrainConfig, preset
 from troupe.errors import TroupeError
 from troupe.model.layers import CrossAttention
-from troupe.model.losses import (above_lowest_foot, energy_error, floor_relative, pdvae_loss, pose_range_error,
-                                 sway_relative)
+from troupe.model.losses import energy_error, pdvae_loss
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.motion import MotionLayout
-from troupe.skeleton import lowest_foot_height
 
 TINY = preset("tiny")
 SMALL = dataclasses.replace(TINY.model, window=32, conv_kernel=7)
@@ -245,123 +243,6 @@ def test_global_energy_term_sees_a_predictor_that_travels_too_little():
     assert "global_energy" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
 
 
-@pytest.mark.parametrize("term", ["prior_energy", "prior_pose_range"])
-def test_prior_terms_decode_a_prior_sample_and_train_the_prior(term):
-    from troupe.train import batch_loss
-
-    model = PDVAE(SMALL)
-    motion, music = _batch(SMALL)
-    mask = torch.ones(2, 3, dtype=torch.bool)
-    loss_cfg = dataclasses.replace(TINY.loss, **{term: 1.0})
-    with pytest.raises(ValueError, match="decode_prior"):
-        pdvae_loss(model, model(motion, music), mask, loss_cfg, step=0)
-    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
-    assert out.prior_recon.shape == out.recon.shape
-    res = pdvae_loss(model, out, mask, loss_cfg, step=0)
-    assert res.terms[term].item() > 0  # an untrained decoder's prior sample is neither energetic nor in range
-    model.zero_grad()
-    res.terms[term].backward()
-    grads = [p.grad for p in model.prior.parameters() if p.grad is not None]
-    assert grads and any(g.abs().sum() > 0 for g in grads)
-    assert term not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
-    _, res = batch_loss(model, {"motion": motion, "music": music, "mask": mask}, loss_cfg, step=0)
-    assert res.terms[term].item() > 0  # training decodes the prior sample for this term alone
-
-
-def test_relative_prior_energy_is_the_log_ratio_of_the_prior_decodings_statistics():
-    """loss.prior_energy_relative: the prior decoding's kinetic statistics scored as a log ratio against the data's
-    (energy_error's relative form), the absolute difference without it."""
-    from troupe.model.losses import kinetic_stats
-
-    model = PDVAE(SMALL)
-    motion, music = _batch(SMALL)
-    mask = torch.ones(2, 3, dtype=torch.bool)
-    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
-    layout = model.layout
-    stats = kinetic_stats(layout.to_joints(model.motion_norm.denormalize(out.prior_recon)), layout.fps)
-    stats_true = kinetic_stats(layout.to_joints(model.motion_norm.denormalize(out.target)), layout.fps)
-    for relative in (False, True):
-        cfg = dataclasses.replace(TINY.loss, prior_energy=1.0, prior_energy_relative=relative)
-        term = pdvae_loss(model, out, mask, cfg, step=0).terms["prior_energy"]
-        assert term.item() == pytest.approx(energy_error(stats, stats_true, relative).mean().item(), rel=1e-5)
-    assert energy_error(stats, stats_true, True).mean().item() != pytest.approx(energy_error(stats, stats_true).mean().item())
-
-
-def test_local_prior_energy_ignores_travel_but_not_body_motion_and_scores_sway_when_asked():
-    model = PDVAE(SMALL)
-    motion, music = _batch(SMALL)
-    mask = torch.ones(2, 3, dtype=torch.bool)
-    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
-    layout, t = model.layout, SMALL.window
-    raw = model.motion_norm.denormalize(out.target)
-    root = layout.slices["root_trans"]
-    travelling = raw.clone()  # the data's body motion, walked forward at 1 m/s
-    travelling[..., root.start] += torch.arange(t) / SMALL.fps
-    stiff = raw.clone()  # the data's travel, with the body held in its first pose
-    stiff[..., layout.slices["rot6d"]] = raw[..., :1, layout.slices["rot6d"]]
-    still = raw.clone()  # the data's body motion with its root held on one spot: no sway
-    still[..., [root.start, root.start + 2]] = raw[..., :1, [root.start, root.start + 2]]
-
-    def term(recon_raw, local, sway=False):
-        cfg = dataclasses.replace(TINY.loss, prior_energy=1.0, prior_energy_local=local, prior_energy_sway=sway)
-        o = dataclasses.replace(out, prior_recon=model.motion_norm.normalize(recon_raw))
-        return pdvae_loss(model, o, mask, cfg, step=0).terms["prior_energy"].item()
-
-    assert term(travelling, True) < 1e-4 < 0.01 < term(travelling, False)
-    assert term(travelling, True, sway=True) < 1e-3
-    assert term(stiff, True) > 0.01
-    assert term(still, True) < 1e-4 < 0.01 < term(still, True, sway=True)  # only the sway form misses the sway
-    joints = layout.to_joints(travelling)
-    rel = floor_relative(joints)
-    assert torch.equal(rel[..., 1], joints[..., 1]) and rel[..., 0, [0, 2]].abs().max() == 0
-
-
-def test_pose_range_error_is_the_excess_beyond_the_real_dancers_range():
-    true = torch.zeros(1, 2, 4, 6)
-    true[0, 0, :, 0] = torch.tensor([-0.5, 0.0, 0.2, 0.5])  # component 0 spans -0.5..0.5 for the real dancer
-    true[0, 1, :, 0] = 3.0  # a padded slot: its frames must not widen the range
-    mask = torch.tensor([[True, False]])
-    poses = true.clone()
-    poses[0, 0, 1, 0] = 0.8  # 0.3 above the range
-    poses[0, 0, 2, 0] = -0.6  # 0.1 below it
-    poses[0, 0, 3, 1] = 0.05  # component 1 never moves in the data: any move leaves its range
-    err = pose_range_error(poses, true, mask)
-    assert err.shape == (1, 2, 4)
-    assert err[0, 0].tolist() == pytest.approx([0.0, 0.3, 0.1, 0.05])
-    assert pose_range_error(true, true, mask)[0, 0].abs().max() == 0
-
-
-def test_prior_pose_range_term_is_the_prior_decodings_excess_beyond_the_batchs_range():
-    model = PDVAE(SMALL)
-    motion, music = _batch(SMALL)
-    mask = torch.ones(2, 3, dtype=torch.bool)
-    loss_cfg = dataclasses.replace(TINY.loss, prior_pose_range=1.0)
-    out = model(motion, music, generator=torch.Generator().manual_seed(0), decode_prior=True)
-    rot = model.layout.slices["rot6d"]
-    inside = dataclasses.replace(out, prior_recon=out.target)  # the data itself never leaves its range
-    assert pdvae_loss(model, inside, mask, loss_cfg, step=0).terms["prior_pose_range"].item() == 0
-    raw = model.motion_norm.denormalize(out.target)
-    raised = raw.clone()
-    raised[..., rot.start] = raw[..., rot.start].max() + 0.2  # one component 0.2 past the batch's maximum
-    o = dataclasses.replace(out, prior_recon=model.motion_norm.normalize(raised))
-    assert pdvae_loss(model, o, mask, loss_cfg, step=0).terms["prior_pose_range"].item() == pytest.approx(0.2, rel=1e-3)
-
-
-def test_sway_relative_joints_drop_the_travel_and_keep_the_sway():
-    fps, t = 30, 120
-    s = torch.arange(t) / fps
-    joints = torch.rand(2, t, 24, 3)  # a body, whatever its pose
-    steady = joints.clone()
-    steady[..., 0] += s[:, None]  # walked forward at 1 m/s
-    swaying = steady.clone()
-    swaying[..., 2] += 0.05 * torch.sin(2 * torch.pi * 2 * s)[:, None]  # and a 2 Hz, 5 cm sway sideways
-    base = sway_relative(joints, fps)
-    assert (sway_relative(steady, fps) - base).abs().max() < 1e-5  # travel at a constant speed is gone
-    lateral = sway_relative(swaying, fps)[..., 0, 2] - base[..., 0, 2]
-    assert 0.035 < lateral[:, 30:90].abs().max() < 0.055  # the sway stays (smoothed as generation smooths it)
-    assert torch.equal(sway_relative(swaying, fps)[..., 1], swaying[..., 1])  # heights untouched
-
-
 def test_relative_energy_error_weighs_slow_and_fast_joints_alike():
     true = torch.tensor([[2.0, 0.2, 0.8], [0.6, 0.1, 0.3]])  # (joints, stats) m/s: a fast and a slow joint
     low = 0.6 * true
@@ -380,33 +261,6 @@ def test_relative_energy_error_weighs_slow_and_fast_joints_alike():
     res.total.backward()
     assert res.terms["energy"].item() > 0
     assert pdvae_loss(model, dataclasses.replace(out, recon=out.target), mask, cfg, step=0).terms["energy"].item() < 1e-5
-
-
-def test_grounded_energy_ignores_a_bounce_of_the_whole_body_but_not_the_legs():
-    model, out, mask = _small_forward()
-    layout, t = model.layout, SMALL.window
-    raw = model.motion_norm.denormalize(out.target)
-    bounced = raw.clone()  # the data's poses, the whole body bounced 10 cm twice a second
-    bounced[..., layout.slices["root_trans"].start + 1] += 0.1 * torch.sin(torch.arange(t) * (4 * torch.pi / SMALL.fps))
-    stiff = raw.clone()  # the data's root, the body held in its first pose
-    stiff[..., layout.slices["rot6d"]] = raw[..., :1, layout.slices["rot6d"]]
-    cfg = dataclasses.replace(TINY.loss, energy=1.0, energy_grounded=1.0, energy_relative=True)
-
-    def terms(recon_raw):
-        res = pdvae_loss(model, dataclasses.replace(out, recon=model.motion_norm.normalize(recon_raw)), mask, cfg, 0)
-        return res.terms["energy_grounded"].item(), res.terms["energy"].item()
-
-    g_bounced, e_bounced = terms(bounced)
-    assert g_bounced < 1e-4 < 0.01 < e_bounced
-    assert terms(stiff)[0] > 0.01
-    assert "energy_grounded" not in pdvae_loss(model, out, mask, TINY.loss, step=0).terms
-    joints = layout.to_joints(raw)
-    g = above_lowest_foot(joints)
-    assert lowest_foot_height(g).abs().max() < 1e-6  # the lowest foot joint on the floor
-    assert torch.equal(g[..., [0, 2]], joints[..., [0, 2]])
-    res = pdvae_loss(model, out, mask, cfg, step=0)
-    res.terms["energy_grounded"].backward()
-    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.decoder.parameters())
 
 
 def test_global_predictor_reads_the_decoders_reconstruction_when_asked():
@@ -440,58 +294,6 @@ def test_global_predictor_reads_the_decoders_reconstruction_when_asked():
     (res.terms["global_trans"] + res.terms["global_vel"]).backward()
     assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.decoder.parameters())
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.global_motion.parameters())
-
-
-def test_global_predictor_reads_a_prior_sample_when_asked():
-    """loss.global_from_prior: whole windows' predictors read the decoding of a prior sample drawn as
-    generation draws it (here one mode per group), not the data; those dancers have no true path, so
-    only global_energy scores them, and its gradient reaches the predictor alone."""
-    from troupe.config import LossConfig
-
-    cfg = dataclasses.replace(SMALL, prior_modes=4, mode_group=True)
-    model = PDVAE(cfg).eval()
-    motion, music = _batch(cfg, b=4)
-    g = lambda: torch.Generator().manual_seed(5)  # noqa: E731
-    seen = []
-    hook = model.global_motion.register_forward_hook(lambda mod, args, res: seen.append(args[0]))
-    out = model(motion, music, generator=g(), global_from_prior=1.0)
-    assert out.global_free.shape == (4, 3) and out.global_free.all()
-    fed = seen[-1]
-    assert not torch.allclose(fed, out.target) and not torch.allclose(fed, out.recon)
-    assert not torch.allclose(fed[:, 0], fed[:, 1])  # each dancer its own prior noise
-    # other poses on the same root paths: the predictor reads the prior sample, so its output is the same
-    other = motion.clone()
-    other[..., model.layout.slices["rot6d"]] += 0.3
-    again = model(other, music, generator=g(), global_from_prior=1.0)
-    assert torch.equal(again.root_velocity, out.root_velocity)
-    teacher = model(other, music, generator=g())
-    assert teacher.global_free is None and not torch.allclose(teacher.root_velocity, out.root_velocity)
-    half = model(motion, music, generator=g(), global_from_prior=0.5)
-    per_window = half.global_free[:, 0]
-    assert per_window.any() and not per_window.all()
-    assert torch.equal(half.global_free, per_window[:, None].expand(4, 3))
-    hook.remove()
-    # the path terms skip free dancers; global_energy scores them and trains only the predictor
-    model.train()
-    out = model(motion, music, generator=g(), global_from_prior=1.0)
-    res = pdvae_loss(model, out, torch.ones(4, 3, dtype=torch.bool), LossConfig(global_energy=1.0), step=0)
-    assert res.terms["global_vel"] == 0 and res.terms["global_trans"] == 0 and res.terms["global_energy"] > 0
-    res.terms["global_energy"].backward()
-    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.decoder.parameters())
-    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.prior.parameters())
-    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.global_motion.parameters())
-
-
-@pytest.mark.parametrize("loss, message", [({"global_from_prior": 1.5}, "global_from_prior"),
-                                           ({"global_from_prior": 0.5}, "global_energy"),
-                                           ({"prior_energy": 1.0, "prior_energy_sway": True}, "prior_energy_local")])
-def test_global_from_prior_is_a_fraction_and_needs_global_energy(tmp_path, loss, message):
-    from troupe.config import LossConfig
-    from troupe.train import train
-
-    cfg = dataclasses.replace(TINY, loss=LossConfig(**loss))
-    with pytest.raises(TroupeError, match=message):
-        train(tmp_path / "data", tmp_path / "run", cfg)
 
 
 def test_global_from_recon_must_be_a_fraction(tmp_path):

@@ -178,31 +178,37 @@ def test_bad_optimiser_numbers_are_refused(small_dataset, tmp_path, capsys, flag
 
 
 def test_init_starts_a_new_run_from_a_checkpoint(run, small_dataset, tmp_path, capsys):
-    """--init: the weights and normalisers of a checkpoint start a run of a preset that adds a part."""
+    """--init: the weights and normalisers of a checkpoint start a run of a preset that adds a part (here
+    the beat-phase projection, to the run's checkpoint saved without it)."""
+    from troupe.checkpoint import read_checkpoint
+    from troupe.model.pdvae import PDVAE
     from troupe.train import init_from
 
-    musical = FAST.replace(model=dataclasses.replace(FAST.model, global_music=True),
-                           optim=dataclasses.replace(FAST.optim, max_steps=2, val_every=2))
-    source, _, _ = load_checkpoint(run.last_checkpoint)
-    from troupe.model.pdvae import PDVAE
-
-    fresh = PDVAE(musical.model)
-    report = init_from(fresh, run.last_checkpoint)
-    assert report["new"] == ["global_motion.music_in.bias", "global_motion.music_in.weight"]
+    without = FAST.replace(model=dataclasses.replace(FAST.model, beat_phase=False))
+    ckpt = read_checkpoint(run.last_checkpoint)
+    ckpt["state_dict"] = {k: v for k, v in ckpt["state_dict"].items() if ".beat_proj." not in k}
+    ckpt["troupe"] = {**ckpt["troupe"], "config": without.to_dict()}
+    plain = tmp_path / "plain.ckpt"
+    torch.save(ckpt, plain)
+    source, _, _ = load_checkpoint(plain)
+    with_beats = FAST.replace(optim=dataclasses.replace(FAST.optim, max_steps=2, val_every=2))
+    fresh = PDVAE(with_beats.model)
+    report = init_from(fresh, plain)
+    assert report["new"] == ["music.beat_proj.bias", "music.beat_proj.weight"]
     for k, v in source.state_dict().items():  # every source tensor, normalisers included, copied
         assert torch.equal(fresh.state_dict()[k], v), k
-    result = train(small_dataset, tmp_path / "ft", musical, init=run.last_checkpoint, progress=False)
+    result = train(small_dataset, tmp_path / "ft", with_beats, init=plain, progress=False)
     assert result.summary["steps"] == 2  # a new run: its own step count
     assert json.loads((tmp_path / "ft" / "init.json").read_text())["new_tensors"] == report["new"]
     tuned, cfg, _ = load_checkpoint(result.last_checkpoint)
-    assert cfg.model.global_music
+    assert cfg.model.beat_phase
     assert torch.equal(tuned.motion_norm.std, source.motion_norm.std)  # normalisers kept, not refitted
     # a checkpoint that does not fit the preset, and --init with --resume, are refused
     wider = FAST.replace(model=dataclasses.replace(FAST.model, width=64))
     with pytest.raises(TroupeError, match="use the preset it was trained with"):
         init_from(PDVAE(wider.model), run.last_checkpoint)
     with pytest.raises(TroupeError, match="use the preset it was trained with"):
-        init_from(PDVAE(FAST.model), result.last_checkpoint)  # it has a part this one lacks
+        init_from(PDVAE(without.model), result.last_checkpoint)  # it has a part this one lacks
     code = main(["train", "--data", str(small_dataset), "--out", str(run.run_dir), "--resume", "--init",
                  str(run.last_checkpoint), "--quiet"])
     assert code == 2 and "pick one" in capsys.readouterr().err
@@ -285,8 +291,7 @@ def test_train_only_updates_the_named_parts_and_refuses_unknown_ones(run, small_
     prior's weights and nothing else."""
     from troupe.config import override
 
-    cfg = override(FAST, ["optim.train_only=prior", "optim.max_steps=2", "optim.val_every=2",
-                          "loss.prior_energy=1.0"])
+    cfg = override(FAST, ["optim.train_only=prior", "optim.max_steps=2", "optim.val_every=2"])
     assert cfg.optim.train_only == ("prior",)
     source, _, _ = load_checkpoint(run.last_checkpoint)
     result = train(small_dataset, tmp_path / "ft", cfg, init=run.last_checkpoint, progress=False)

@@ -72,7 +72,6 @@ def flops_per_dancer_frame(c: ModelConfig) -> float:
     gblock = 4 * w * w + 2 * w * w + 2 * w * w * mem / t + 2 * w * c.ff + 2 * t * w + 2 * mem * w
     local_in = (c.motion_dim - 3 - 4) * w
     global_motion = c.global_blocks * gblock + local_in + 2 * c.phase_channels * w * 2 + 3 * w
-    global_motion += w * w if c.global_music else 0  # the music projection
     return 2.0 * (decoder + global_motion)
 
 

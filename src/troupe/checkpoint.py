@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from troupe import __version__
-from troupe.config import TrainConfig
+from troupe.config import RemovedOption, TrainConfig
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.model.pdvae import PDVAE
@@ -217,6 +217,8 @@ def load_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[PDVAE,
     newer = f"was written by troupe {written}; this troupe {__version__}" if written != __version__ else ""
     try:
         cfg = TrainConfig.from_dict(info["config"])
+    except RemovedOption as exc:  # a model of an experiment that did not ship: not damaged, not buildable
+        raise TroupeError(f"{path} was trained with {exc}") from None
     except TroupeError as exc:
         if newer:
             raise TroupeError(f"{path} {newer} does not know its model's settings ({exc}); use troupe "

@@ -27,8 +27,8 @@ class ModelConfig:
     generated as overlapping windows).
 
     Additions to the paper's architecture, off by default so that older checkpoints load as
-    they were trained and the ``paper`` preset stays the paper's; the ``tiny`` preset turns on
-    the first two:
+    they were trained and the ``paper`` preset stays the paper's; the ``tiny`` preset turns both on
+    (the experiments that did not ship are in docs/experiments.md):
 
     * ``quadrature``: the decoder reads each phase channel's curve ``A sin(2 pi (F t - S)) + B``
       together with its quadrature ``A cos(2 pi (F t - S))``, the 2D phase manifold the paper
@@ -38,35 +38,6 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
-    * ``global_music``: the global motion predictor also reads the music embedding, frame by
-      frame (added to its queries through a zero-initialised projection, so a model trained
-      without it continues unchanged). Without it, only the local motion and the neighbours'
-      paths say when a dancer travels; in data where formations change with the music's
-      sections while the legs keep dancing, that leaves the travel unpredictable. Measured on the
-      synthetic data (README, Training): validation velocity error 0.221 -> 0.180 m/s, generated
-      root speeds unchanged.
-    * ``prior_modes``: K > 1 gives the prior a mixture of K candidate frequency / offset sets,
-      one taken by each dancer (:mod:`troupe.model.modes`), where the paper's prior gives the
-      whole group one. Fitted to a trained model by ``troupe fit-modes`` (or trained with
-      ``loss.prior_modes``). Measured on the shipped model with 16 modes (checkpoints/README.md):
-      mixed, so not shipped: the held-out set's FID_k and GMR improve, its FID_g and foot
-      contact and the validation split's FID_k get worse.
-    * ``prior_bank``: M > 0 draws the K = ``prior_modes`` candidates from a memory of M training
-      dancer-windows instead of a head: the posterior F and B of the K whose music is nearest
-      (:class:`troupe.model.modes.PriorBank`); dancer i takes the (i mod K)-th nearest. Filled by
-      ``troupe fit-modes --bank``; a model with a bank is not trained further (its rows are its
-      encoder's posteriors). Measured on the shipped model (checkpoints/README.md): better than
-      the paper's prior on one 40-group held-out set, worse on a fresh one, so not shipped.
-    * ``mode_group`` and ``mode_scale``: how generation samples a model with modes (training and
-      ``troupe fit-modes``'s fit ignore them; ``troupe fit-modes --group --scale`` sets them).
-      ``mode_group``: the whole group draws one place in the mixture, so its dancers take the same
-      mode in every window (a real group's dancers share their moves), instead of one draw per
-      dancer. ``mode_scale``: each chosen mode's F and B are taken that fraction of the way from the
-      prior's own to the mode's (1: the mode's; 0: the paper's prior). Measured on the shipped
-      model (checkpoints/README.md): a group draw restores the data's spread from group to group,
-      which per-dancer draws average out, but at full scale sends the pelvises sideways; at 0.5 it is
-      better than the paper's prior on two held-out sets, worse on a third and the validation split:
-      not shipped.
     """
 
     width: int = 512
@@ -88,11 +59,6 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
-    global_music: bool = False
-    prior_modes: int = 0
-    prior_bank: int = 0
-    mode_group: bool = False
-    mode_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -103,29 +69,16 @@ class LossConfig:
     rotation / root / position / velocity / contact terms and FK joint terms (all
     smooth-L1, as the paper's L_rec), ``prior_fb`` (the prior must also predict the
     deterministic frequency and offset; the posterior's are its detached target),
-    ``kl_warmup_steps`` (linear KL annealing) and ``free_bits`` (nats per channel
-    below which the KL is not pushed down), both against posterior collapse, and ``energy``
+    ``kl_warmup_steps`` (linear KL annealing, against posterior collapse), ``energy``
     (per-joint kinetic statistics matched over each window; 0 leaves the term out) and
-    ``global_energy`` (the same for the global predictor's root speeds) and ``prior_energy`` (the
-    same for a decoding of a prior sample; costs a second decoder pass per step), with
-    ``prior_energy_local`` on joints whose floor position is taken relative to the pelvis's in
-    every frame (heights stay absolute), so that matching it cannot be done by travelling (with
-    ``prior_energy_sway`` too, the pelvis keeps the sway generation adds, which is then scored);
-    ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones
-    (and ``energy_grounded``'s), ``prior_energy_relative`` ``prior_energy``'s; ``prior_pose_range`` weighs how far
-    that prior decoding's local joint rotations leave the range the batch's data span
-    (:func:`troupe.model.losses.pose_range_error`); ``energy_grounded`` weighs
-    the same statistics on joints whose heights are taken above each frame's lowest foot joint (:func:`troupe.model.losses.above_lowest_foot`);
-    ``prior_modes`` weighs the prior modes' mixture likelihood of each dancer's posterior frequencies
-    and offsets (:func:`troupe.model.modes.mode_nll`; needs ``model.prior_modes`` > 1).
+    ``global_energy`` (the same for the global predictor's root speeds);
+    ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones.
     ``global_from_recon`` (0..1, not a weight) is the fraction of dancers, drawn per window, whose global
     motion predictor reads the decoder's reconstruction instead of the true local motion, scored
     with the reconstruction's bounce added to its height as generation adds the decoder's
     (:meth:`troupe.model.pdvae.PDVAE.forward`); 0, the paper's teacher forcing, by default.
-    ``global_from_prior`` (0..1, not a weight) is the fraction of windows whose predictor reads a
-    decoding of a prior sample drawn as generation draws it (prior modes included): motion it meets
-    at generation time and never in teacher forcing. Such motion has no true path, so only
-    ``global_energy`` (which must then be > 0) scores those windows, asking for the data's root speeds.
+    The shipped model's recipe sets ``energy``, ``energy_relative``, ``global_energy`` and
+    ``global_from_recon`` (checkpoints/README.md); the terms tried and dropped are in docs/experiments.md.
     """
 
     rot: float = 1.0
@@ -141,19 +94,10 @@ class LossConfig:
     global_trans: float = 1.0
     global_vel: float = 1.0
     kl_warmup_steps: int = 1000
-    free_bits: float = 0.0
     energy: float = 0.0
     global_energy: float = 0.0
-    prior_energy: float = 0.0
-    prior_energy_local: bool = False
-    prior_energy_sway: bool = False
     energy_relative: bool = False
-    prior_energy_relative: bool = False
-    prior_pose_range: float = 0.0
-    energy_grounded: float = 0.0
-    prior_modes: float = 0.0
     global_from_recon: float = 0.0
-    global_from_prior: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -207,7 +151,8 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        """Rebuild from :meth:`to_dict` output; unknown keys raise TroupeError."""
+        """Rebuild from :meth:`to_dict` output; unknown keys raise TroupeError (a :data:`REMOVED` option
+        loads at its old default and is dropped)."""
         return _build(cls, data, "config")
 
     def replace(self, **sections: Any) -> "TrainConfig":
@@ -223,9 +168,43 @@ def _plain(value: Any) -> Any:
     return value
 
 
+#: Options of experiments that did not ship, removed from the config (docs/experiments.md says what each
+#: was, what it measured and the commit that had it), with their old defaults. A saved config (a checkpoint's,
+#: a run's config.json) that holds one at its default loads, the key dropped: it builds the same model. Any
+#: other value names a model or a training this troupe no longer builds, and is refused.
+REMOVED: dict[str, dict[str, Any]] = {
+    "model": {"global_music": False, "prior_modes": 0, "prior_bank": 0, "mode_group": False, "mode_scale": 1.0,
+              "canonical_heading": False, "global_anchor": False},
+    "loss": {"free_bits": 0.0, "prior_energy": 0.0, "prior_energy_local": False, "prior_energy_sway": False,
+             "prior_energy_relative": False, "prior_pose_range": 0.0, "energy_grounded": 0.0, "prior_modes": 0.0,
+             "global_from_prior": 0.0},
+}
+
+
+class RemovedOption(TroupeError):
+    """A saved config sets a :data:`REMOVED` option to something other than its old default."""
+
+
+def _at_default(value: Any, default: Any) -> bool:
+    """``value`` is a removed option's old ``default`` (a bool only as a bool: ``True`` is not 1.0)."""
+    return isinstance(value, bool) == isinstance(default, bool) and value == default
+
+
+def _drop_removed(data: dict[str, Any], where: str) -> dict[str, Any]:
+    """``data`` (the mapping of section ``where``, e.g. ``config.model``) without the removed options it
+    holds at their old defaults; one at another value raises :class:`RemovedOption` naming it."""
+    removed = REMOVED.get(where.rpartition(".")[2], {}) if where.count(".") == 1 else {}
+    for name in sorted(set(data) & set(removed)):
+        if not _at_default(data[name], removed[name]):
+            raise RemovedOption(f"{where}.{name} = {data[name]!r}: an experiment removed from troupe (only its "
+                                f"default {removed[name]!r} loads; docs/experiments.md names the commit that has it)")
+    return {k: v for k, v in data.items() if k not in removed}
+
+
 def _build(cls: type, data: dict[str, Any], where: str):
     if not isinstance(data, dict):
         raise TroupeError(f"{where} must be a mapping, got {type(data).__name__}")
+    data = _drop_removed(data, where)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:

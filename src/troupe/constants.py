@@ -34,10 +34,6 @@ DEFAULT_UNISON = 0.0
 #: Beat snapping (:mod:`troupe.beat_snap`) moves a kinematic beat at most this far (s) to reach a music beat.
 MAX_SHIFT_S = 0.15
 
-#: The largest ``troupe fit-modes --scale`` (ModelConfig.mode_scale): beyond twice the way to a mode,
-#: F and B leave what was fitted.
-MAX_MODE_SCALE = 2.0
-
 #: Audio sampled below this rate (Hz) carries no music the features can use.
 MIN_SAMPLE_RATE = 4000
 

@@ -46,7 +46,6 @@ from troupe.generation_windows import blend_weights, colour_graph, window_starts
 from troupe.keyframes import (Keyframes, check_within, follow_facing, follow_paths, formation_keyframes,
                              section_times)
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
-from troupe.model.modes import model_draws, sample_modes
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
 from troupe.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
@@ -139,9 +138,7 @@ class DanceGenerator:
             temperature: the spread of the prior's samples around its mean, as a multiple of the
                 prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
                 varied dancers). Scales the noise of the amplitudes and phase shifts, the
-                parameters the prior draws; with prior modes (``ModelConfig.prior_modes``) each
-                dancer (or, with ``ModelConfig.mode_group``, the group) draws its mode at any
-                temperature above 0, and at 0 takes the likeliest.
+                parameters the prior draws.
             unison: how much of that noise the dancers share, in [0, 1]: the correlation between
                 any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
                 is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
@@ -305,8 +302,6 @@ class DanceGenerator:
         model_s, started = 0.0, time.perf_counter()
         d = self.cfg.phase_channels
         eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
-        # each dancer's place in the prior's mode mixture, kept for the whole dance (troupe.model.modes)
-        mode_u = model_draws(self.cfg, (n,), g)
         if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
             eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
             eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
@@ -331,14 +326,9 @@ class DanceGenerator:
             # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
             # drift the periodic curve by a large fraction of a cycle over a window
             tick = time.perf_counter()
-            prior, modes, kv, emb = model.music_context(music[None, s:s + w])
+            prior, kv = model.prior_for(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
-            if modes is not None and latents is None:  # each dancer's own F and B: (n, d)
-                modes = modes.index(0)
-                freq, offset = sample_modes(modes, mode_u, prior.freq, prior.offset, self.cfg.mode_scale,
-                                            greedy=temperature == 0)
-                prior = PhaseParams(prior.amp, freq, offset, prior.shift, prior.amp_log_std, prior.shift_log_std)
             if latents is not None:  # given phase parameters (encode) instead of prior samples
                 z = latents[wi]
             else:
@@ -362,7 +352,7 @@ class DanceGenerator:
                         local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     with self._precision(bf16):
-                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None], emb)
+                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
                     v, h = v.float(), h.float()
                     model_s += time.perf_counter() - tick
                     raw = model.motion_norm.denormalize(local)[0]

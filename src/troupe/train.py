@@ -62,11 +62,8 @@ def lr_factor(step: int, schedule: str, warmup: int, total: int, floor: float) -
 
 
 def batch_loss(model: PDVAE, batch: dict, loss_cfg: LossConfig, step: int) -> tuple[PDVAEOutput, LossResult]:
-    """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult); a prior
-    sample is decoded only when ``loss_cfg.prior_energy`` or ``prior_pose_range`` needs it."""
-    decode_prior = loss_cfg.prior_energy > 0 or loss_cfg.prior_pose_range > 0
-    out = model(batch["motion"], batch["music"], mask=batch["mask"], decode_prior=decode_prior,
-                global_from_recon=loss_cfg.global_from_recon, global_from_prior=loss_cfg.global_from_prior)
+    """One batch's forward pass and :func:`pdvae_loss` -> (PDVAEOutput, LossResult)."""
+    out = model(batch["motion"], batch["music"], mask=batch["mask"], global_from_recon=loss_cfg.global_from_recon)
     return out, pdvae_loss(model, out, batch["mask"], loss_cfg, step)
 
 
@@ -177,8 +174,8 @@ def init_from(model: PDVAE, path: str | Path) -> dict[str, list[str]]:
     """Copy a checkpoint's weights and normalisers into ``model`` (in place).
 
     Every tensor of the checkpoint must exist in ``model`` with the same shape; tensors of
-    ``model`` that the checkpoint lacks (parts a newer preset adds, such as the zero-initialised
-    music projection of ``ModelConfig.global_music``) keep their initialisation. Returns
+    ``model`` that the checkpoint lacks (parts a newer preset adds, such as the beat-phase
+    projection of ``ModelConfig.beat_phase``) keep their initialisation. Returns
     {"loaded": names, "new": names}. Raises TroupeError when the architectures do not fit.
     """
     source, _, _ = load_checkpoint(path)
@@ -255,16 +252,6 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
         raise TroupeError(f"optim.train_only: {exc}") from None
     if not 0.0 <= cfg.loss.global_from_recon <= 1.0:
         raise TroupeError(f"loss.global_from_recon is a fraction of dancers, 0 to 1; got {cfg.loss.global_from_recon}")
-    if not 0.0 <= cfg.loss.global_from_prior <= 1.0:
-        raise TroupeError(f"loss.global_from_prior is a fraction of windows, 0 to 1; got {cfg.loss.global_from_prior}")
-    if cfg.loss.global_from_prior > 0 and cfg.loss.global_energy <= 0:
-        raise TroupeError("loss.global_from_prior needs loss.global_energy > 0: nothing else scores the windows "
-                          "whose predictor reads a prior sample")
-    if cfg.loss.prior_energy_sway and not cfg.loss.prior_energy_local:
-        raise TroupeError("loss.prior_energy_sway refines loss.prior_energy_local: set both")
-    if cfg.model.prior_bank > 0:
-        raise TroupeError("model.prior_bank: a bank holds a trained model's posteriors (troupe fit-modes --bank); "
-                          "train without it")
     if init is not None and resume:
         raise TroupeError("--init starts a new run from a checkpoint's weights; --resume continues a run: pick one")
     primary = is_primary_process()

@@ -1,5 +1,4 @@
-"""``troupe train``: train PDVAE on a dataset in the AIOZ-GDance layout; ``troupe fit-modes``: fit prior
-modes to a trained model (:mod:`troupe.fit_modes`)."""
+"""``troupe train``: train PDVAE on a dataset in the AIOZ-GDance layout."""
 
 from __future__ import annotations
 
@@ -44,7 +43,7 @@ def cmd_train(args: argparse.Namespace) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``troupe train`` and ``troupe fit-modes``."""
+    """Add ``troupe train``."""
     from troupe.config import PRESETS
 
     p = sub.add_parser("train", help="train PDVAE on a dataset (AIOZ-GDance layout)")
@@ -77,52 +76,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strategy", default="auto", help="Lightning strategy, e.g. ddp (default auto)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
-    register_fit_modes(sub)
-
-
-def cmd_fit_modes(args: argparse.Namespace) -> None:
-    from troupe.checkpoint import shipped_checkpoint
-    from troupe.fit_modes import fit_prior_modes
-
-    ckpt = args.checkpoint or shipped_checkpoint()
-    r = fit_prior_modes(ckpt, args.data, args.out, modes=args.modes, steps=args.steps, lr=args.lr, seed=args.seed,
-                        overwrite=args.overwrite, progress=not args.quiet, bank=args.bank, group=args.group,
-                        scale=args.scale)
-    if args.bank:
-        line = f"stored {r['dancer_windows']} dancer-windows, {r['modes']} nearest per window"
-        if "val_nll" in r:
-            line += f": validation NLL {r['val_nll']:.2f} (one mode's error {r['val_error_one_mode']:.2f})"
-    else:
-        line = (f"fitted {r['modes']} prior modes on {r['dancer_windows']} dancer-windows: mixture NLL "
-                f"{r['train_nll_all']:.2f} (one mode's error {r['train_error_one_mode']:.2f})")
-        if "val_nll" in r:
-            line += f"; validation {r['val_nll']:.2f} ({r['val_error_one_mode']:.2f})"
-    print(line)
-    print(f"wrote {args.out}")
-
-
-def register_fit_modes(sub: argparse._SubParsersAction) -> None:
-    """Add ``troupe fit-modes``."""
-    from troupe.constants import MAX_MODE_SCALE
-
-    p = sub.add_parser("fit-modes", help="fit prior modes (per-dancer frequencies and offsets) to a trained model")
-    p.add_argument("--checkpoint", help="the trained model (default: the shipped one)")
-    p.add_argument("--data", required=True, action="append",
-                   help="dataset folder whose train split is used (repeatable; the first's val split is reported)")
-    p.add_argument("--out", required=True, help="the checkpoint to write (the model with its modes)")
-    p.add_argument("--modes", type=positive_int, default=16,
-                   help="number of modes K (default 16); with --bank, the nearest dancer-windows per window")
-    p.add_argument("--bank", action="store_true",
-                   help="store the training dancers' posterior frequencies and offsets instead of fitting a head; "
-                        "each window's modes are the --modes whose music is nearest")
-    p.add_argument("--group", action="store_true",
-                   help="in generation the whole group draws one mode (its dancers share it) instead of one each")
-    p.add_argument("--scale", type=float, default=1.0,
-                   help="in generation take each mode's frequencies and offsets this fraction of the way from the "
-                        f"prior's own (0 to {MAX_MODE_SCALE:g}; default 1: the mode's)")
-    p.add_argument("--steps", type=positive_int, default=2000, help="Adam steps of 512 dancer-windows (default 2000)")
-    p.add_argument("--lr", type=positive_float, default=3e-3, help="Adam learning rate (default 3e-3)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=cmd_fit_modes)

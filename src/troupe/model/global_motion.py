@@ -159,17 +159,13 @@ class GlobalMotionPredictor(nn.Module):
         self.phase_in = nn.Linear(2 * cfg.phase_channels, cfg.width)
         self.neighbours = NeighbourEncoder(cfg.window, cfg.neighbour_hidden, cfg.neighbour_dim)
         self.neighbour_in = nn.Linear(cfg.neighbour_dim, cfg.width)
-        self.music_in = nn.Linear(cfg.width, cfg.width) if cfg.global_music else None
-        if self.music_in is not None:  # starts as a no-op: see ModelConfig.global_music
-            nn.init.zeros_(self.music_in.weight)
-            nn.init.zeros_(self.music_in.bias)
         self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout)
                                     for _ in range(cfg.global_blocks))
         self.norm = nn.LayerNorm(cfg.width)
         self.head = nn.Linear(cfg.width, 3)  # vx, vz (m/s), height (m)
 
     def forward(self, local: torch.Tensor, phase: torch.Tensor, neighbours: torch.Tensor,
-                neighbour_mask: torch.Tensor, music: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                neighbour_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Predict the root path of each dancer.
 
         Args:
@@ -178,8 +174,6 @@ class GlobalMotionPredictor(nn.Module):
             phase: per-frame phase features (..., t, d, 2).
             neighbours: neighbour floor trajectories relative to this dancer's start (..., k, t, 2), m.
             neighbour_mask: (..., k) True where a neighbour exists.
-            music: the track's music embedding (b, t, c), needed with ``global_music`` (``local``
-                then has the dancers' dim: (b, n, t, motion_dim)); ignored without it.
         Returns:
             horizontal velocity (..., t, 2) m/s and root height (..., t) m.
         """
@@ -188,10 +182,6 @@ class GlobalMotionPredictor(nn.Module):
         x = torch.cat([local[..., s] for s in local_blocks(self.layout)], dim=-1)
         h = fp32_layer(self.motion_in, x)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
-        if self.music_in is not None:
-            if music is None:
-                raise ValueError("this global motion predictor reads the music embedding: pass music")
-            h = h + fp32_layer(self.music_in, music).unsqueeze(-3)  # (b, t, c) -> (b, 1, t, c) over dancers
         mem_phase = fp32_layer(self.phase_in, phase.flatten(-2))  # (..., t, c)
         mem_phase = mem_phase + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         nb = fp32_layer(self.neighbour_in, fp32_layer(self.neighbours, neighbours.flatten(-2)))  # (..., k, c)

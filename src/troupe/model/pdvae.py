@@ -24,7 +24,6 @@ from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, training_neighbours
 from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
-from troupe.model.modes import ModeParams, model_draws, sample_modes
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
@@ -35,12 +34,7 @@ class PDVAEOutput:
     """``recon`` and ``target``: normalised canonical motion (b, m, t, motion_dim); phase params (b, m, d)
     for ``posterior`` and ``z``, (b, d) for ``prior``; the global predictor's ``root_velocity``
     (b, m, t, 2) m/s and ``root_height`` (b, m, t) m, and the true ``root_path`` relative to each
-    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t). ``prior_recon`` (b, m, t, motion_dim),
-    normalised: the decoding of one prior sample per dancer, as generation decodes (only with
-    ``forward(..., decode_prior=True)``, else None); ``prior_modes`` the prior's modes, fields
-    (b, K[, d]) (None without ``ModelConfig.prior_modes``). ``global_free`` (b, m) bool marks the dancers
-    whose global motion predictor read a decoded prior sample, which has no true path (only with
-    ``forward(..., global_from_prior > 0)``, else None)."""
+    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t)."""
 
     recon: torch.Tensor
     target: torch.Tensor
@@ -51,9 +45,6 @@ class PDVAEOutput:
     root_height: torch.Tensor
     root_path: torch.Tensor
     root_y: torch.Tensor
-    prior_recon: torch.Tensor | None = None
-    prior_modes: ModeParams | None = None
-    global_free: torch.Tensor | None = None
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -110,12 +101,8 @@ class PDVAE(nn.Module):
         return periodic_curve(z, frames, quadrature=self.cfg.quadrature)
 
     def forward(self, motion: torch.Tensor, music: torch.Tensor, generator: torch.Generator | None = None,
-                mask: torch.Tensor | None = None, decode_prior: bool = False,
-                global_from_recon: float = 0.0, global_from_prior: float = 0.0) -> PDVAEOutput:
+                mask: torch.Tensor | None = None, global_from_recon: float = 0.0) -> PDVAEOutput:
         """Raw motion (b, m, t, motion_dim) and raw music (b, t, f) -> :class:`PDVAEOutput`.
-
-        ``decode_prior`` also decodes one reparameterised prior sample per dancer (a second
-        decoder pass; the ``prior_energy`` loss term reads it).
 
         ``global_from_recon`` (0..1) is the chance, drawn per dancer, that the global motion
         predictor reads the decoder's reconstruction (detached, so the global terms do not train the
@@ -123,12 +110,6 @@ class PDVAE(nn.Module):
         those dancers' ``root_height`` is the predictor's plus the reconstruction's
         :func:`~troupe.model.global_motion.root_bounce`, the height generation composes (the
         ``loss.global_from_recon`` setting).
-
-        ``global_from_prior`` (0..1) is the chance, drawn per window, that all its dancers' predictor
-        reads instead a decoding of a prior sample drawn as generation draws it (modes included, once
-        per group with ``ModelConfig.mode_group``), with that decoding's bounce; such motion has no
-        true path, so those dancers are marked in ``global_free`` and only the path-free terms
-        (``loss.global_energy``) score them (the ``loss.global_from_prior`` setting).
 
         ``mask`` (b, m) marks real dancers (all by default); padded slots are processed like
         the others (losses mask them out) but are never anyone's neighbour.
@@ -139,14 +120,10 @@ class PDVAE(nn.Module):
         target = self.motion_norm.normalize(canonicalize(motion, self.layout))
         emb = self.embed_music(music)
         posterior = self.encoder(target, emb)
-        prior, modes = self.prior.with_modes(emb)
+        prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
         music_kv = self.decoder.music_kv(emb)
         recon = self.decoder(self.curve(z, t), music_kv)
-        prior_recon = None
-        if decode_prior:
-            z_prior = prior.per_dancer(motion.shape[1]).sample(generator)
-            prior_recon = self.decoder(self.curve(z_prior, t), music_kv)
         # global motion from the true local motion (teacher forcing; or, with global_from_recon,
         # the decoder's) and the true paths of the neighbours a dancer would see at generation time
         root_slice = self.layout.slices["root_trans"]
@@ -161,23 +138,11 @@ class PDVAE(nn.Module):
             from_recon = torch.rand(motion.shape[:2], generator=generator).to(motion.device) < global_from_recon
             local = torch.where(from_recon[..., None, None], fed, target)
             bounce = torch.where(from_recon[..., None], self._decoded_bounce(fed), 0.0)
-        free = None
-        if global_from_prior > 0:
-            free = (torch.rand(motion.shape[:1], generator=generator).to(motion.device) < global_from_prior)
-            free = free[:, None].expand(motion.shape[:2])
-            with torch.no_grad():
-                z_free = self.generation_sample(prior, modes, motion.shape[1], generator)
-                fed = self.decoder(self.curve(z_free, t), music_kv)
-            local = torch.where(free[..., None, None], fed, local)
-            phase = torch.where(free[..., None, None, None],
-                                phase_features(z_free, torch.arange(t, device=motion.device)), phase)
-            bounce = torch.where(free[..., None], self._decoded_bounce(fed), bounce)
-        velocity, height = self.global_motion(local, phase, nb, nb_ok, emb)
+        velocity, height = self.global_motion(local, phase, nb, nb_ok)
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
-                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1], prior_recon=prior_recon,
-                           prior_modes=modes, global_free=free)
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
 
     def _decoded_bounce(self, decoded: torch.Tensor) -> torch.Tensor:
         """The bounce (b, m, t) m generation adds to the predictor's height: :func:`root_bounce` of a
@@ -185,30 +150,11 @@ class PDVAE(nn.Module):
         height = self.motion_norm.denormalize(decoded)[..., self.layout.slices["root_trans"]][..., 1]
         return root_bounce(height, self.cfg.fps)
 
-    def generation_sample(self, prior: PhaseParams, modes: ModeParams | None, num_dancers: int,
-                          generator: torch.Generator | None = None, scale: float = 1.0) -> PhaseParams:
-        """Phase params (b, num_dancers, d) drawn from the prior (b, d) as generation draws them: the
-        prior's noise per dancer, and with modes each dancer's (or, with ``ModelConfig.mode_group``, each
-        group's) mode for F and B (:func:`troupe.model.modes.sample_modes`; ``scale`` 0: the likeliest)."""
-        z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
-        if modes is not None:
-            u = model_draws(self.cfg, (z.freq.shape[0], num_dancers), generator)
-            z.freq, z.offset = sample_modes(modes, u, prior.freq, prior.offset, self.cfg.mode_scale, greedy=scale == 0)
-        return z
-
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
         """The per-track work: p(z | music) (b, d) and the decoder's music keys/values. Raw music (b, t, f)."""
-        prior, _, kv, _ = self.music_context(music)
-        return prior, kv
-
-    @torch.no_grad()
-    def music_context(self, music: torch.Tensor) -> tuple[PhaseParams, ModeParams | None, list, torch.Tensor]:
-        """:meth:`prior_for`, the prior's modes (None without ``prior_modes``) and the music
-        embedding (b, t, c) the global motion predictor reads with ``global_music``. Raw music (b, t, f)."""
         emb = self.embed_music(music)
-        prior, modes = self.prior.with_modes(emb)
-        return prior, modes, self.decoder.music_kv(emb), emb
+        return self.prior(emb), self.decoder.music_kv(emb)
 
     @torch.no_grad()
     def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
@@ -223,11 +169,10 @@ class PDVAE(nn.Module):
 
         The prior and the music keys/values run once per window; dancers are decoded in
         batches of at most ``batch`` so memory stays flat as the count grows.
-        With prior modes each dancer of each window draws its own mode (``scale`` 0: the likeliest).
         Returns raw canonical motion (b, num_dancers, t, motion_dim).
         """
-        prior, modes, kv, _ = self.music_context(music)
-        z = self.generation_sample(prior, modes, num_dancers, generator, scale)
+        prior, kv = self.prior_for(music)
+        z = prior.per_dancer(num_dancers).sample(generator, scale=scale)
         parts = [self.decode(z.index((slice(None), slice(i, i + batch))), kv) for i in range(0, num_dancers, batch)]
         return torch.cat(parts, dim=1)
 
