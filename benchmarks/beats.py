@@ -2,10 +2,10 @@
 
 For each track, three beat trackers:
 
-* ``troupe before``: what ``troupe.audio`` did before its own tracker (``troupe.beat_tracker``):
+* ``troupe before``: what ``troupe.music.audio`` did before its own tracker (``troupe.music.beat_tracker``):
   librosa's ``beat_track`` on the 30-fps onset envelope of the features, beats on whole frames
   (recomputed here from those three librosa calls);
-* ``troupe``: the beats ``troupe.audio.extract_features`` returns now (``beat_times``, float s);
+* ``troupe``: the beats ``troupe.music.audio.extract_features`` returns now (``beat_times``, float s);
 * ``librosa``: ``librosa.beat.beat_track`` on the raw audio at 22050 Hz (its defaults).
 
 Scores per tracker and track, on the percussive part of the audio (``librosa.effects.hpss``) and
@@ -25,7 +25,7 @@ its onset strength (``librosa.onset.onset_strength``, n_fft 2048, hop 128 at 220
   beats. Near 0: the beats are at the percussive onsets; positive: the beats come early.
 * ``tempo_bpm``, ``beats``, ``seconds`` (the tracker's time; for ``troupe``, ``track_beats`` alone
   on the feature-rate wave, after one warm-up call).
-* Synthetic tracks (``troupe.data.music_synth``, true beats known): ``error_ms``, the median
+* Synthetic tracks (``troupe.synth.music_synth``, true beats known): ``error_ms``, the median
   absolute distance from each tracked beat to the nearest true beat, ``bias_ms`` the median signed
   one, and ``hits``, the fraction of true beats with a tracked beat within 50 ms.
 
@@ -46,8 +46,9 @@ from pathlib import Path
 import librosa
 import numpy as np
 
-from troupe import __version__, audio, beat_tracker
-from troupe.data import music_synth
+from troupe import __version__
+from troupe.music import audio, beat_tracker
+from troupe.synth import music_synth
 
 ASC_MUSIC = Path("/usr/share/games/asc/music")
 SR = 22050
@@ -60,7 +61,7 @@ METHODS = ("troupe before", "troupe", "librosa")
 
 
 def old_troupe_beats(wave: np.ndarray, sr: int, fps: int = 30) -> tuple[float, np.ndarray]:
-    """The tracker of troupe before ``troupe.beat_tracker``: beat_track on the feature envelope."""
+    """The tracker of troupe before ``troupe.music.beat_tracker``: beat_track on the feature envelope."""
     feat_sr = audio.feature_sample_rate(fps)
     y = librosa.resample(wave, orig_sr=sr, target_sr=feat_sr) if sr != feat_sr else wave
     log_mel = librosa.power_to_db(librosa.feature.melspectrogram(y=y, sr=feat_sr, hop_length=audio.HOP_LENGTH))

@@ -2,7 +2,7 @@
 
 Makes a synthetic dataset of G groups (train / val / test = 80 / 10 / 10 %) in a temporary folder
 (with a temporary feature cache), writes one choreography file per group (the group's dance with
-small pose noise, naming its music), then times :func:`troupe.evaluate.evaluate` on them against
+small pose noise, naming its music), then times :func:`troupe.metrics.evaluate.evaluate` on them against
 the test split, with the floor (train vs test), twice: with an empty music-feature cache and with
 it filled; then once more without the floor. Writes JSON with the times, the machine's load
 average (other work on the machine slows every figure) and the metric values. Usage:
@@ -21,11 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, bench
-from troupe.choreography import Choreography, file_sha256
+from troupe import __version__
 from troupe.data import gdance
-from troupe.data.synthetic import SynthConfig, write_dataset
-from troupe.evaluate import evaluate, format_table, single_torch_thread, to_json
+from troupe.generate import bench
+from troupe.metrics.evaluate import evaluate, format_table, single_torch_thread, to_json
+from troupe.outputs.choreography import Choreography, file_sha256
+from troupe.synth.dataset import SynthConfig, write_dataset
 
 #: Standard deviation of the pose noise of the "generated" files, radians.
 NOISE_RAD = 0.03

@@ -22,11 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from troupe import metrics as M
-from troupe.bench import machine_info, write_json
-from troupe.data import gdance, music_synth
+from troupe.data import gdance
 from troupe.fileio import atomic_path
-from troupe.generate import DanceGenerator
-from troupe.keyframes import Keyframes, formation_keyframes, keyframe_frames
+from troupe.generate.bench import machine_info, write_json
+from troupe.generate.generator import DanceGenerator
+from troupe.generate.keyframes import Keyframes, formation_keyframes, keyframe_frames
+from troupe.synth import music_synth
 
 
 def foot_row(groups: list[np.ndarray], fps: int) -> dict:

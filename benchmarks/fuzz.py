@@ -27,17 +27,17 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
-from troupe import audio, skeleton
-from troupe.bench import machine_info, write_json
-from troupe.choreography import Choreography
+from troupe import skeleton
 from troupe.data import bvh as bvh_reader
-from troupe.data import retargeting
-from troupe.data import gdance
+from troupe.data import gdance, retargeting
 from troupe.data.aistpp import read_aist_motion
 from troupe.errors import TroupeError
-from troupe.export.bvh import write_bvh
+from troupe.generate.bench import machine_info, write_json
+from troupe.music import audio
+from troupe.outputs.choreography import Choreography
+from troupe.outputs.export.bvh import write_bvh
 from troupe.start_positions import load_start_file
-from troupe.checkpoint import load_checkpoint, shipped_checkpoint
+from troupe.train.checkpoint import load_checkpoint, shipped_checkpoint
 
 MAGICS = [b"", b"RIFF", b"RIFF\x24\x00\x00\x00WAVEfmt ", b"ID3\x03\x00", b"\xff\xfb", b"OggS", b"fLaC",
           b"\x80\x04", b"\x80\x02}q\x00", b"PK\x03\x04", b"HIERARCHY\nROOT "]

@@ -3,12 +3,12 @@
 Each configuration (preset, precision, dancers, seconds) runs in a fresh subprocess so its peak
 resident memory (ru_maxrss) is its own. Models have random weights (fitted normalisers are not
 needed for speed). Measures this machine's fp32 and bf16 matmul peaks (best single product and sustained
-over 2 s: ``troupe.bench.measure_peaks``) once for the session and, for each run, just before and
+over 2 s: ``troupe.generate.bench.measure_peaks``) once for the session and, for each run, just before and
 just after it in its own process. Reports, per run, dancer-frames per second end to end, the share
 of the time in the model's forward passes and the GFLOP/s reached there against both peaks of the
 precision used, taken around that run (the higher of before and after: on a shared host the
 speed drifts by up to 2x within minutes, so a peak from another minute says little) (FLOP account:
-``troupe.bench.flop_account``). Writes JSON. Usage:
+``troupe.generate.bench.flop_account``). Writes JSON. Usage:
 
     python benchmarks/generate.py [--presets tiny paper] [--precisions fp32 bf16] [--dancers 1 10 100 1000]
                                   [--seconds 10 60] [--max-dancer-frames 2000000] [--compile]
@@ -25,17 +25,18 @@ import json
 import subprocess
 import sys
 
-from troupe import __version__, bench
+from troupe import __version__
 from troupe.config import preset
-from troupe.precision import bf16_supported
+from troupe.generate import bench
+from troupe.generate.precision import bf16_supported
 
 CHILD = r"""
 import json, resource, sys, time
 import numpy as np, torch
-from troupe.audio import MusicFeatures
-from troupe.bench import flop_account, matmul_peak_gflops, matmul_sustained_gflops
+from troupe.music.audio import MusicFeatures
+from troupe.generate.bench import flop_account, matmul_peak_gflops, matmul_sustained_gflops
 from troupe.config import preset
-from troupe.generate import DanceGenerator
+from troupe.generate.generator import DanceGenerator
 from troupe.model.pdvae import PDVAE
 name, precision, n, seconds, compiled = sys.argv[1], sys.argv[2], int(sys.argv[3]), float(sys.argv[4]), sys.argv[5] == "1"
 torch.manual_seed(0)

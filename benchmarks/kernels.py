@@ -17,7 +17,7 @@ of the same shapes and precision, and the whole batch is timed as generation run
   alone leaves.
 
 Each quantity is measured ``--repeats`` times, interleaved with the peak (best single product and
-sustained over 2 s, ``troupe.bench``), because a shared host's speed drifts by up to 2x within minutes.
+sustained over 2 s, ``troupe.generate.bench``), because a shared host's speed drifts by up to 2x within minutes.
 Usage:
 
     python benchmarks/kernels.py [--preset paper] [--precision bf16] [--dancers 32] [--repeats 3]
@@ -37,9 +37,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from troupe import __version__, bench
+from troupe import __version__
 from troupe.config import preset
-from troupe.generate import DanceGenerator
+from troupe.generate import bench
+from troupe.generate.generator import DanceGenerator
 from troupe.model.pdvae import PDVAE
 from troupe.model.phase import phase_features
 

@@ -14,14 +14,14 @@ import json
 import subprocess
 import sys
 
-from troupe.bench import machine_info, write_json
+from troupe.generate.bench import machine_info, write_json
 
 CHILD = r"""
 import json, resource, sys, tempfile, time
 import numpy as np, torch
-from troupe.audio import MusicFeatures
+from troupe.music.audio import MusicFeatures
 from troupe.config import preset
-from troupe.generate import DanceGenerator
+from troupe.generate.generator import DanceGenerator
 from troupe.model.pdvae import PDVAE
 name, n, seconds, precision = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 torch.manual_seed(0)

@@ -28,12 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, bench, skeleton
-from troupe.audio import music_features
-from troupe.data import gdance, music_synth
-from troupe.data.synthetic import SynthConfig, split_file, write_dataset
-from troupe.generate import DanceGenerator
+from troupe import __version__, skeleton
+from troupe.data import gdance
+from troupe.generate import bench
+from troupe.generate.generator import DanceGenerator
 from troupe.metrics import motion
+from troupe.music.audio import music_features
+from troupe.synth import music_synth
+from troupe.synth.dataset import SynthConfig, split_file, write_dataset
 
 ASC_MUSIC = Path("/usr/share/games/asc/music")
 COLUMNS = ("local_speed", "knee95_deg", "yaw_range_deg", "steps_per_min", "skate_cm", "airborne_frac",

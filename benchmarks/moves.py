@@ -2,7 +2,7 @@
 
 On a held-out synthetic set (``--groups`` groups of ``troupe data synth --seed --heldout-seed``,
 built in a temporary folder), every group is re-danced by the model from the encoder's posterior
-of its own dance (:meth:`troupe.generate.DanceGenerator.encode`, everything else as ``troupe
+of its own dance (:meth:`troupe.generate.generator.DanceGenerator.encode`, everything else as ``troupe
 generate`` runs it), so the re-dance stays frame by frame on the data's move labels. For every
 move, on the frames the data label with it, the data's and the re-dance's:
 
@@ -29,12 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, bench, skeleton
-from troupe.data import gdance, synthetic
-from troupe.data import moves as mv
+from troupe import __version__, skeleton
+from troupe.data import gdance
 from troupe.data.safe_pickle import load as load_pickle
-from troupe.generate import DanceGenerator
+from troupe.generate import bench
+from troupe.generate.generator import DanceGenerator
 from troupe.metrics import motion
+from troupe.synth import dataset
+from troupe.synth import moves as mv
 
 FIGURES = ("body_speed", "knee95_deg", "turn_deg_s", "steps_per_min", "airborne")
 
@@ -90,9 +92,9 @@ def main() -> None:
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     data_fig, model_fig, labels = [], [], []
     with tempfile.TemporaryDirectory(prefix="troupe-moves-") as tmp:
-        root = synthetic.write_dataset(Path(tmp) / "heldout",
-                                       synthetic.SynthConfig(groups=args.groups, seed=args.heldout_seed), progress=False)
-        for split in synthetic.SPLITS:
+        root = dataset.write_dataset(Path(tmp) / "heldout",
+                                       dataset.SynthConfig(groups=args.groups, seed=args.heldout_seed), progress=False)
+        for split in dataset.SPLITS:
             for seq in gdance.load_split(root, split, progress=False):
                 ids = np.asarray(load_pickle(root / "motions_smpl" / f"{seq.name}.pkl")["move_ids"])
                 latents = gen.encode(seq.smpl_poses, seq.root_trans, seq.music)

@@ -16,7 +16,7 @@ were never seen), every metric of ``troupe evaluate`` for:
   at the test group's start positions, with the test music;
 - ``retrieval`` -- the training group whose music features (mean and spread over time) are
   nearest to the test track's, placed the same way;
-- both baselines again with beat snapping (:func:`troupe.beat_snap.snap_joints`), so that what
+- both baselines again with beat snapping (:func:`troupe.generate.beat_snap.snap_joints`), so that what
   snapping adds is not counted as the model's.
 
 Then the model alone for 5, 10 and 100 dancers per track (the paper's Table 2 in spirit).
@@ -60,14 +60,24 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, beat_snap, bench
-from troupe.baselines import Baselines
-from troupe.cli import unit_fraction
+from troupe import __version__
+from troupe.cli.main import unit_fraction
 from troupe.constants import DEFAULT_UNISON
-from troupe.data import gdance, synthetic
-from troupe.evaluate import COLUMNS, Group, compare, seed_summary, seed_wins, sequence_groups, set_features
+from troupe.data import gdance
+from troupe.generate import beat_snap, bench
+from troupe.generate.generator import DanceGenerator
 from troupe.metrics import subset_gmr
-from troupe.generate import DanceGenerator
+from troupe.metrics.baselines import Baselines
+from troupe.metrics.evaluate import (
+    COLUMNS,
+    Group,
+    compare,
+    seed_summary,
+    seed_wins,
+    sequence_groups,
+    set_features,
+)
+from troupe.synth import dataset
 
 
 def baseline_groups(kind: str, train, test, seed: int = 0, snap: bool = False) -> list[Group]:
@@ -115,9 +125,9 @@ def heldout_set(data: str | list[str], groups: int, seed: int) -> list:
         if info.is_file() and json.loads(info.read_text()).get("seed") == seed:
             raise SystemExit(f"--heldout-seed {seed} is the seed that made {folder}; pick another")
     with tempfile.TemporaryDirectory(prefix="troupe-heldout-") as tmp:
-        root = synthetic.write_dataset(Path(tmp) / "heldout", synthetic.SynthConfig(groups=groups, seed=seed),
+        root = dataset.write_dataset(Path(tmp) / "heldout", dataset.SynthConfig(groups=groups, seed=seed),
                                        progress=False)
-        return [seq for split in synthetic.SPLITS for seq in gdance.load_split(root, split, progress=False)]
+        return [seq for split in dataset.SPLITS for seq in gdance.load_split(root, split, progress=False)]
 
 
 def seeded_row(method: str, make, ref, seeds: list[int], keep: dict | None = None) -> dict:

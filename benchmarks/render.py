@@ -2,7 +2,7 @@
 
 Cases: 8 dancers x 30 s and 100 dancers x 3 min (30 fps, 960 x 540, music muxed).
 The motion is synthetic: groups of ``--group-size`` dancers choreographed to one
-random track by ``troupe.data.choreo_synth.dance_for_track`` (each with its own
+random track by ``troupe.synth.choreo_synth.dance_for_track`` (each with its own
 seed), tiled across the floor 7 m apart. Writes JSON with wall times and file sizes:
 
     python benchmarks/render.py [--cases small,large] [--camera front] --out benchmarks/results/render.json
@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, bench
-from troupe.choreography import Choreography
-from troupe.data import choreo_synth, music_synth
-from troupe.export import export
-from troupe.render import render_video
-from troupe.viewer import write_viewer
+from troupe import __version__
+from troupe.generate import bench
+from troupe.outputs.choreography import Choreography
+from troupe.outputs.export import export
+from troupe.outputs.render import render_video
+from troupe.outputs.viewer import write_viewer
+from troupe.synth import choreo_synth, music_synth
 
 CASES = {"small": (8, 30.0), "large": (100, 180.0)}
 TILE_M = 7.0

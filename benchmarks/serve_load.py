@@ -25,7 +25,7 @@ import urllib.request
 import uuid
 from concurrent.futures import ThreadPoolExecutor
 
-from troupe.bench import machine_info, write_json
+from troupe.generate.bench import machine_info, write_json
 
 
 def free_port() -> int:

@@ -2,14 +2,14 @@
 
 What a user gets from ``troupe generate SONG --dancers 12``: for each audio file, the model's dance
 (its default formation and start positions, seeds 0..``--seeds``-1) and two baselines on the same
-music, with the same dancer count and start positions (``troupe.baselines``, training split of
+music, with the same dancer count and start positions (``troupe.metrics.baselines``, training split of
 ``--data``): random training clips (``--draws`` different draws) and music-nearest retrieval, each
-also beat-snapped as the generator snaps its dances (:func:`troupe.beat_snap.snap_joints`), so
+also beat-snapped as the generator snaps its dances (:func:`troupe.generate.beat_snap.snap_joints`), so
 that what snapping adds is not counted as the model's. Scores
 per dance: BAS (beat alignment against the song's own beats), MMC, PFC, foot skate and TIF (body
 intersections). Writes JSON and a markdown table. Default songs: the three MP3s of Debian's
 ``asc-music`` package (``apt-get install asc-music``) if present, else three tracks synthesised by
-``troupe.data.music_synth`` at 96, 120 and 140 bpm. Usage:
+``troupe.synth.music_synth`` at 96, 120 and 140 bpm. Usage:
 
     python benchmarks/songs.py [SONG ...] [--dancers 12] [--seeds 2] [--draws 5] [--duration S]
         [--checkpoint CKPT] [--data data/synth] --out benchmarks/results/songs.json
@@ -25,12 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from troupe import __version__, beat_snap, bench
-from troupe.audio import music_features
-from troupe.baselines import Baselines
+from troupe import __version__
 from troupe.data import gdance
-from troupe.evaluate import Group, set_features, single_torch_thread
-from troupe.generate import DanceGenerator
+from troupe.generate import beat_snap, bench
+from troupe.generate.generator import DanceGenerator
+from troupe.metrics.baselines import Baselines
+from troupe.metrics.evaluate import Group, set_features, single_torch_thread
+from troupe.music.audio import music_features
 
 ASC_MUSIC = Path("/usr/share/games/asc/music")
 SCORES = ("bas", "mmc", "pfc", "skate", "tif")
@@ -42,7 +43,7 @@ def default_songs(tmp: Path) -> list[Path]:
     songs = sorted(ASC_MUSIC.glob("*.mp3")) if ASC_MUSIC.is_dir() else []
     if songs:
         return songs
-    from troupe.data import music_synth
+    from troupe.synth import music_synth
 
     return [music_synth.write_wav(music_synth.synthesize(style, 60.0, seed=100 + i, tempo_bpm=bpm),
                                   tmp / f"synth_{style}_{int(bpm)}bpm.wav")

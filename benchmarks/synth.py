@@ -15,10 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-
-from troupe import __version__, bench
+from troupe import __version__
 from troupe.data import gdance
-from troupe.data.synthetic import SynthConfig, write_dataset
+from troupe.generate import bench
+from troupe.synth.dataset import SynthConfig, write_dataset
 
 
 def main() -> None:

@@ -19,9 +19,10 @@ import time
 
 import torch
 
-from troupe import __version__, bench
+from troupe import __version__
 from troupe.config import override, preset
 from troupe.errors import TroupeError
+from troupe.generate import bench
 from troupe.model.losses import pdvae_loss
 from troupe.model.pdvae import PDVAE
 from troupe.motion import MotionLayout

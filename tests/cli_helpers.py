@@ -1,6 +1,6 @@
 """Helpers for tests that run the ``troupe`` command in-process."""
 
-from troupe.cli import main
+from troupe.cli.main import main
 
 
 def run_cli(argv, capsys):

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from troupe.data.synthetic import SynthConfig, write_dataset
+from troupe.synth.dataset import SynthConfig, write_dataset
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -31,8 +31,8 @@ def pytest_configure(config):
     """
     if hasattr(config, "workerinput"):
         return  # a worker: the controller already did it
-    from troupe import audio
-    from troupe.data import music_synth
+    from troupe.music import audio
+    from troupe.synth import music_synth
 
     track = music_synth.synthesize("house", 3.0, seed=0)
     audio.extract_features(track.wave, track.sr)
@@ -63,7 +63,7 @@ def tiny_checkpoint(small_dataset, tmp_path_factory):
     import dataclasses
 
     from troupe.config import preset
-    from troupe.train import train
+    from troupe.train.trainer import train
 
     tiny = preset("tiny")
     cfg = tiny.replace(model=dataclasses.replace(tiny.model, window=64, width=32, ff=64, phase_channels=16),

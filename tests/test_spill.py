@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from troupe import spill
-from troupe.separation import _shift_in_blocks
+from troupe.generate.separation import _shift_in_blocks
 
 
 def _rss_mb() -> float:

@@ -2,6 +2,6 @@
 
 import sys
 
-from troupe.cli import main
+from troupe.cli.main import main
 
 sys.exit(main())

@@ -1,7 +1,7 @@
 """Facts shared across troupe that belong to no single module.
 
 Joint facts live in :mod:`troupe.skeleton`, the frame-vector layout in
-:mod:`troupe.motion`, the music feature layout in :mod:`troupe.audio`.
+:mod:`troupe.motion`, the music feature layout in :mod:`troupe.music.audio`.
 """
 
 #: Default motion frame rate (frames per second). AIOZ-GDance is 30 fps.
@@ -31,7 +31,7 @@ MAX_TEMPERATURE = 3.0
 #: on every benchmark set (checkpoints/README.md, "Sampling").
 DEFAULT_UNISON = 0.0
 
-#: Beat snapping (:mod:`troupe.beat_snap`) moves a kinematic beat at most this far (s) to reach a music beat.
+#: Beat snapping (:mod:`troupe.generate.beat_snap`) moves a kinematic beat at most this far (s) to reach a music beat.
 MAX_SHIFT_S = 0.15
 
 #: Audio sampled below this rate (Hz) carries no music the features can use.
@@ -42,10 +42,10 @@ MIN_SAMPLE_RATE = 4000
 MIN_MUSIC_SECONDS = 1.0
 
 #: The fastest a dancer may travel between two keyframes (m/s, the straight-line distance over the
-#: interval; a jog, where a sprinter runs 10): keyframes that need more are refused (:mod:`troupe.keyframes`).
+#: interval; a jog, where a sprinter runs 10): keyframes that need more are refused (:mod:`troupe.generate.keyframes`).
 MAX_TRAVEL_SPEED = 3.0
 #: The mean speed (m/s) of the farthest dancer in a move that ``--formations`` builds, at most: a
 #: walk. The moves ease in and out (smoothstep), so the fastest moment is 1.5 times it (1.2 m/s),
 #: leaving room for the dancer's own travel within the 1.5 m/s that a dancer not told otherwise by
-#: keyframes never exceeds over a second (at 1.0, 64 dancers reached 1.56 m/s: tests/test_keyframes.py).
+#: keyframes never exceeds over a second (at 1.0, 64 dancers reached 1.56 m/s: tests/generate/test_keyframes.py).
 FORMATION_SPEED = 0.8

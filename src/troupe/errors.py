@@ -1,7 +1,7 @@
 """The one exception type for mistakes a user can fix.
 
 Anything raised as :class:`TroupeError` reaches the user as a single line
-``troupe: error: <message>`` with exit status 2 (see :mod:`troupe.cli`). Every
+``troupe: error: <message>`` with exit status 2 (see :mod:`troupe.cli.main`). Every
 other exception is a bug in troupe and keeps its traceback.
 """
 

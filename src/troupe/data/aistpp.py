@@ -39,9 +39,10 @@ import numpy as np
 
 from troupe import skeleton
 from troupe.constants import FPS
-from troupe.data import feature_cache, gdance, safe_pickle
+from troupe.data import gdance, safe_pickle
 from troupe.data.gdance import GroupSequence
 from troupe.errors import TroupeError
+from troupe.music import feature_cache
 
 #: Frame rate of AIST++ motion files.
 AIST_FPS = 60

@@ -9,10 +9,9 @@ Layout::
     DATASET/{train,val,test}_split_sequence_names.txt
 
 Shared by all readers (:mod:`troupe.data.aistpp` too): :class:`GroupSequence`, the music
-music feature cache (:mod:`troupe.data.feature_cache`), resampling with slerp (:func:`sample_motion`), the
+feature cache (:mod:`troupe.music.feature_cache`), resampling with slerp (:func:`sample_motion`), the
 loading loop with its skip rules (:func:`collect_sequences`), normalisation statistics
-(:func:`dataset_statistics`) and the dispatcher :func:`load_dataset_split`, which reads
-any supported layout. Dimension legend: ``n`` dancers, ``t`` frames, ``d`` frame size.
+(:func:`dataset_statistics`); :mod:`troupe.data.datasets` reads any supported layout. Dimension legend: ``n`` dancers, ``t`` frames, ``d`` frame size.
 """
 
 from __future__ import annotations
@@ -27,20 +26,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from troupe import audio, skeleton
+from troupe import skeleton
 from troupe.constants import FPS
 from troupe.data import safe_pickle
-from troupe.data.feature_cache import cache_dir, cached_music_features, precompute_music_features
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
+from troupe.music import audio
+from troupe.music.feature_cache import cache_dir, cached_music_features, precompute_music_features
 
 log = logging.getLogger(__name__)
 
 MUSIC_SUFFIXES: tuple[str, ...] = (".wav", ".mp3", ".ogg", ".flac")
 #: Bump when the normalisation statistics change meaning.
 STATS_CACHE_VERSION = 1
-#: Layouts :func:`load_dataset_split` reads.
-DATASET_KINDS: tuple[str, ...] = ("auto", "gdance", "aistpp", "aistm")
 
 
 @dataclass(frozen=True)
@@ -292,47 +290,6 @@ def load_split(root: str | Path, split: str, fps: int = FPS, min_frames: int = 1
     precompute_music_features(music, fps=fps, cache=cache, workers=workers, progress=progress)
     return collect_sequences(names, lambda n: load_sequence(root, n, fps=fps, cache=cache),
                              f"the {split} split of {root}", min_frames, skip_broken, progress)
-
-
-# ----------------------------------------------------------------------------- any layout
-def detect_layout(root: str | Path, split: str | None = None) -> str:
-    """The layout of dataset folder ``root``: "gdance", "aistm" or "aistpp".
-
-    ``motions_smpl/`` means AIOZ-GDance; ``motions/`` means AIST++, or AIST-M when a
-    pair list ``aistm_<split>_pairs.txt`` (any split when ``split`` is None) is there.
-    """
-    root = Path(root)
-    if (root / "motions_smpl").is_dir():
-        return "gdance"
-    if (root / "motions").is_dir():
-        pairs = [root / f"aistm_{split}_pairs.txt"] if split else list(root.glob("aistm_*_pairs.txt"))
-        return "aistm" if any(p.is_file() for p in pairs) else "aistpp"
-    raise TroupeError(f"{root} is not a dataset folder: expected motions_smpl/ (AIOZ-GDance) or motions/ "
-                      "(AIST++ / AIST-M)")
-
-
-def load_dataset_split(root: str | Path, split: str, kind: str = "auto", fps: int = FPS, min_frames: int = 1,
-                       skip_broken: bool = False, progress: bool = True, cache: Path | None = None,
-                       workers: int | None = None) -> list[GroupSequence]:
-    """Load ``split`` of the dataset at ``root`` in any supported layout as GroupSequences.
-
-    ``kind`` is "gdance", "aistpp", "aistm" or "auto" (see :func:`detect_layout`). The
-    other arguments mean what they mean in :func:`load_split`; every reader returns
-    motion at ``fps`` with music features, so training treats all datasets alike.
-    """
-    if kind not in DATASET_KINDS:
-        raise TroupeError(f"unknown dataset kind {kind!r}; choose from {', '.join(DATASET_KINDS)}")
-    if kind == "auto":
-        kind = detect_layout(root, split)
-    common = dict(fps=fps, min_frames=min_frames, skip_broken=skip_broken, progress=progress, cache=cache,
-                  workers=workers)
-    if kind == "gdance":
-        return load_split(root, split, **common)
-    from troupe.data import aistpp  # imports this module
-
-    if kind == "aistpp":
-        return aistpp.load_aistpp_split(root, split, **common)
-    return aistpp.load_aistm_split(root, split, **common)
 
 
 # ----------------------------------------------------------------------------- statistics

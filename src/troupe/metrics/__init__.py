@@ -6,6 +6,9 @@ from :func:`troupe.skeleton.smpl_to_joints`. Every function is pure: inputs are 
 Each module's docstring gives the exact definition and every choice made. Beside the field's metrics,
 :mod:`troupe.metrics.motion` has the statistics a choreographer looks at (planted-foot skate, steps,
 turns, knees, flight, travel) with the definitions the project's issues measure by.
+
+May import: the top-level modules, :mod:`troupe.music`, :mod:`troupe.data` and
+:mod:`troupe.outputs` (:mod:`troupe.metrics.evaluate` reads dance files and datasets).
 """
 
 from troupe.metrics.beat import beat_align_bailando, beat_align_fact, beat_align_gcd
@@ -14,8 +17,12 @@ from troupe.metrics.foot import foot_skate, pfc
 from troupe.metrics.frechet import diversity, fid, frechet_distance, normalise_by_reference
 from troupe.metrics.geometric import geometric_features, geometric_relations
 from troupe.metrics.group import gmc, gmc_from_features, gmr, pair_correlation, subset_gmr
-from troupe.metrics.kinetic import (frame_kinetic_features, group_kinetic_features, kinetic_energy_per_frame,
-                                    kinetic_features)
+from troupe.metrics.kinetic import (
+    frame_kinetic_features,
+    group_kinetic_features,
+    kinetic_energy_per_frame,
+    kinetic_features,
+)
 
 __all__ = [
     "BONE_RADII", "beat_align_bailando", "beat_align_fact", "beat_align_gcd", "diversity", "fid", "foot_skate",

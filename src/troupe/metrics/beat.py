@@ -3,7 +3,7 @@
 Dimension legend: ``n`` dancers, ``t`` frames, ``j`` joints (24), ``b`` music beats.
 
 All three score motion beats (local minima of joint speed, no smoothing unless stated) against
-music beats (frame indices, e.g. :attr:`troupe.audio.MusicFeatures.beat_frames`) with a Gaussian
+music beats (frame indices, e.g. :attr:`troupe.music.audio.MusicFeatures.beat_frames`) with a Gaussian
 ``exp(-d^2 / (2 sigma^2))`` of the distance ``d`` in frames to the nearest beat of the other kind.
 Their published parameters are in frames at the rate each was published for; here they are
 stored in seconds and converted with the data's ``fps``, so a 30 fps dance is scored like the
@@ -23,8 +23,8 @@ scored per dancer; the functions return one score per dancer (the caller average
 Music beats are whole frames at the dance's frame rate, as every definition has them: the
 published evaluation code reads them from the beat one-hot column of its music features, which it
 fills with librosa's ``beat_track`` on the onset envelope at the feature frame rate. troupe's
-feature column holds the frame nearest each beat of :mod:`troupe.beat_tracker` instead
-(:attr:`troupe.audio.MusicFeatures.beat_frames`), and ``troupe evaluate`` passes those: the same
+feature column holds the frame nearest each beat of :mod:`troupe.music.beat_tracker` instead
+(:attr:`troupe.music.audio.MusicFeatures.beat_frames`), and ``troupe evaluate`` passes those: the same
 definition on the same tracker as beat snapping, whose beats sit on the music's onsets where
 librosa's at 30 fps drift with a tempo rounded to whole frames (``benchmarks/beats.py``). The float
 beat times are not used here, since the motion beats are whole frames too; so scores are not

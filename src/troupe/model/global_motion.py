@@ -53,7 +53,7 @@ def integrate_home(start_xz: torch.Tensor, velocity_xz: torch.Tensor, home_xz: t
     song) adds up without bound (3 m in 60 s). On the leash, a constant velocity v settles
     |v| ``tau_s`` from home, and moves faster than ``tau_s`` (steps, sways, a walk of a second
     or two) are kept nearly whole; where dancers go over a song is their places', and the
-    keyframes' or ``--formations``' (followed after, :func:`troupe.keyframes.follow_paths`).
+    keyframes' or ``--formations``' (followed after, :func:`troupe.generate.keyframes.follow_paths`).
     """
     keep = 1.0 - math.exp(-1.0 / (tau_s * fps))
     x, out = start_xz, [start_xz]

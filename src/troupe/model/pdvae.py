@@ -22,11 +22,11 @@ from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
 from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, training_neighbours
-from troupe.audio import FEATURE_SLICES
 from troupe.model.layers import MusicEmbedding
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
 from troupe.motion import MotionLayout, Normalizer
+from troupe.music.audio import FEATURE_SLICES
 
 
 @dataclass

@@ -149,11 +149,11 @@ async def _json_upload(upload, job: Job, name: str, what: str, read):
 
 def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI:
     """The application. ``generator``: a :class:`DanceGenerator` (default: from ``settings.checkpoint``)."""
-    from troupe.data.music_synth import STYLES
-    from troupe.generate import DanceGenerator
-    from troupe.keyframes import load_keyframes
+    from troupe.generate.generator import DanceGenerator
+    from troupe.generate.keyframes import load_keyframes
     from troupe.serve.pipeline import run_job
     from troupe.start_positions import FORMATIONS, load_start_file
+    from troupe.synth.music_synth import STYLES
 
     settings = settings or ServeSettings()
     gen = generator or DanceGenerator.from_checkpoint(settings.checkpoint)

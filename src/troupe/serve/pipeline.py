@@ -23,11 +23,11 @@ def server_option(flag: str) -> str:
 
 def run_job(job: Job, gen, settings) -> None:
     """Run ``job`` with DanceGenerator ``gen`` under ``settings`` (a ServeSettings)."""
-    from troupe.data import music_synth
-    from troupe.export import export
-    from troupe.keyframes import load_keyframes
-    from troupe.render import render_video
-    from troupe.viewer import write_viewer
+    from troupe.generate.keyframes import load_keyframes
+    from troupe.outputs.export import export
+    from troupe.outputs.render import render_video
+    from troupe.outputs.viewer import write_viewer
+    from troupe.synth import music_synth
 
     p, folder = job.params, job.folder
     if p.get("builtin"):

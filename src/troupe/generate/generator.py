@@ -1,0 +1,427 @@
+"""Music -> a :class:`~troupe.outputs.choreography.Choreography` for any number of dancers.
+
+How one track of any length becomes one continuous dance:
+
+1. The music is cut into overlapping windows of the model's length (hop half a window;
+   the last window ends at the track's end). For each window the prior and the music
+   keys/values run once, shared by every dancer.
+2. Each dancer draws its latent noise once, so it keeps its identity across windows (or
+   ``latents`` given by :meth:`DanceGenerator.encode` replace the prior's samples).
+   Amplitude, frequency and offset follow each window's prior; the phase shift of a
+   window is chosen so every phase channel continues the previous window's periodic
+   curve at the middle of their overlap (the closed-form curve extended in time).
+3. Dancers are decoded in batches of bounded size. Overlapping windows are cross-faded
+   (linear weights summing to one); 6D rotations are blended and re-orthonormalised.
+4. Global motion, window by window: the k-nearest-neighbour graph of the dancers'
+   positions at the window start is coloured so no two neighbours share a colour; one
+   batched pass per colour predicts root velocity and height, each dancer conditioned on
+   the trajectories of its nearest neighbours among earlier colours. The number of
+   sequential passes is the number of colours (at most the graph's degree + 1), whatever N.
+   With ``sway`` (the default) the fast part of the decoder's own root path and height is
+   added to the predicted velocity and height (``root_sway``, ``root_bounce``).
+5. Final collision passes push apart any two pelvises closer than ``min_distance``, then any
+   two dancers whose capsule bodies intersect (the TIF test of troupe.metrics), smoothly in
+   time; joints come from the skeleton's FK.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from troupe import __version__, skeleton, spill
+from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+from troupe.errors import TroupeError
+from troupe.generate import beat_snap, footlock
+from troupe.generate.keyframes import (
+    Keyframes,
+    check_within,
+    follow_facing,
+    follow_paths,
+    formation_keyframes,
+    section_times,
+)
+from troupe.generate.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
+from troupe.generate.separation import resolve_collisions, separate_bodies
+from troupe.generate.windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
+from troupe.model.global_motion import integrate_home, root_bounce, root_sway
+from troupe.model.pdvae import PDVAE, canonicalize
+from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
+from troupe.music import audio
+from troupe.outputs.choreography import Choreography, file_sha256
+from troupe.start_positions import check_spacing, formation, sample_start_positions
+
+#: Each stage of a generation is announced here at INFO (the CLI shows ``troupe: ...`` lines; --quiet hides them).
+log = logging.getLogger(__name__)
+
+#: Dancer-frames converted at once after the model (6D -> axis-angle, FK, foot locking): bounds the
+#: rotation matrices those steps hold (about 2 kB per dancer-frame) whatever the number of dancers.
+CHUNK_DANCER_FRAMES = 16 * 1800
+
+
+def _dancer_chunks(n: int, frames: int) -> list[slice]:
+    step = max(1, CHUNK_DANCER_FRAMES // max(frames, 1))
+    return [slice(i, min(n, i + step)) for i in range(0, n, step)]
+
+
+class DanceGenerator:
+    """Load a checkpoint once, then generate dances for any music and any number of dancers.
+
+    >>> gen = DanceGenerator.from_checkpoint("checkpoints/troupe-tiny.ckpt")   # doctest: +SKIP
+    >>> dance = gen.generate("song.mp3", dancers=8, seed=1)                    # doctest: +SKIP
+    >>> dance.save("dance.npz")                                               # doctest: +SKIP
+    """
+
+    def __init__(self, model: PDVAE, checkpoint_info: dict | None = None, checkpoint_name: str = ""):
+        self.model = model.eval()
+        self.info = checkpoint_info or {}
+        self.checkpoint_name = checkpoint_name
+        self.cfg = model.cfg
+        #: Seconds of the last generation spent in the model's forward passes ("model_s") and in the
+        #: windowed generation loop as a whole ("dance_s"); what troupe bench reports.
+        self.last_timing: dict[str, float] = {}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None) -> "DanceGenerator":
+        """Load ``path``, or the shipped model when None."""
+        from troupe.train.checkpoint import load_checkpoint, shipped_checkpoint
+
+        path = Path(path) if path else shipped_checkpoint()
+        model, _, ckpt = load_checkpoint(path)
+        return cls(model, ckpt.get("troupe", {}), path.name)
+
+    # ------------------------------------------------------------------ public API
+    def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
+                 formation_name: str | None = None, start: np.ndarray | None = None, batch: int = DECODE_BATCH,
+                 progress: bool = False, max_dancers: int = MAX_DANCERS,
+                 max_seconds: float = MAX_MUSIC_SECONDS,
+                 on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
+                 keyframes: Keyframes | None = None, formations: list[str] | None = None,
+                 every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
+                 sway: bool = True, latents: list[PhaseParams] | None = None,
+                 temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True,
+                 steps: bool = True) -> Choreography:
+        """Generate a dance.
+
+        Args:
+            music: an audio file path, or precomputed :class:`troupe.music.audio.MusicFeatures`.
+            dancers: how many (1 .. max_dancers).
+            seed: the same seed gives the same dance.
+            duration: seconds from the start of the music (default: all of it).
+            formation_name / start: a named formation, or start positions (n, 2) in metres;
+                neither: sampled from the checkpoint's start-position mixture (else a grid).
+            batch: dancers decoded at once (bounds memory).
+            on_progress: called with the fraction of windows done (0..1) after each window.
+            foot_lock: hold each foot while it is in contact (:mod:`troupe.generate.footlock`).
+            beat_snap: re-time each dancer so its kinematic beats land on the music's beats
+                (:mod:`troupe.generate.beat_snap`).
+            sway: add the fast part of the decoder's own root path (side steps, weight shifts) to
+                the global motion predictor's travel, and of its root height (bounce) to the
+                predictor's height (:func:`troupe.model.global_motion.root_sway`, ``root_bounce``).
+            ground: stand the pelvis on the feet in contact (:func:`troupe.generate.footlock.ground`: the lowest
+                foot joint of a leg in contact on the floor, flights keeping their arc), before foot
+                locking; off, the root height is the predictor's (plus the bounce with ``sway``).
+            steps: with ``foot_lock``, a travelling dancer's feet step along its path on the music's
+                beats instead of being held (:mod:`troupe.generate.stepping`), so travel is walked, not glided.
+            keyframes: where each dancer must be at given times (:mod:`troupe.generate.keyframes`); the first
+                keyframe's positions are the start positions.
+            precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
+                the CPU has native bfloat16 (:func:`troupe.generate.precision.resolve_precision`).
+            formations / every: named formations in turn, changing every ``every`` seconds or, with
+                ``every="sections"``, on the music's section changes (builds the keyframes).
+            max_dancers / max_seconds: limits that keep a typo from asking for a week of
+                compute (defaults in :mod:`troupe.constants`); raise them to go further.
+            latents: phase parameters to decode instead of prior samples, one (dancers, d) per
+                window (:meth:`encode` of a dance to this music gives them); ``seed`` then only
+                picks start positions that are not given.
+            temperature: the spread of the prior's samples around its mean, as a multiple of the
+                prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
+                varied dancers). Scales the noise of the amplitudes and phase shifts, the
+                parameters the prior draws.
+            unison: how much of that noise the dancers share, in [0, 1]: the correlation between
+                any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
+                is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
+                group draws one style (a unison at any temperature).
+        """
+        if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
+            raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
+                              f"got {dancers}")
+        if duration is not None and not (np.isfinite(duration) and 0 < duration <= max_seconds):
+            raise TroupeError(f"--duration must be between 0 and {max_seconds:g} s (raise the limit with "
+                              f"--max-seconds), got {duration}")
+        if not (isinstance(temperature, (int, float, np.floating)) and np.isfinite(temperature)
+                and 0 <= temperature <= MAX_TEMPERATURE):
+            raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {temperature}")
+        if not (isinstance(unison, (int, float, np.floating)) and 0 <= unison <= 1):
+            raise TroupeError(f"--unison must be between 0 and 1, got {unison}")
+        meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
+        if isinstance(music, audio.MusicFeatures):
+            feats = music
+        else:
+            path = Path(music)
+            log.info("reading the music %s and its features: onsets, beats, chroma (the first run in a new "
+                     "environment also compiles librosa's kernels, 25-30 s)", path.name)
+            feats = audio.music_features(path, fps=self.cfg.fps, duration=duration, max_seconds=max_seconds)
+            meta.update(music=str(path), music_sha256=file_sha256(path))
+        total = feats.num_frames
+        if duration is not None:
+            want = int(round(duration * self.cfg.fps))
+            if want > total:
+                raise TroupeError(f"--duration {duration:g} s is longer than the music ({total / self.cfg.fps:.1f} s)")
+            total = max(1, want)
+        if total / self.cfg.fps > max_seconds:
+            raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
+                              f"or raise the limit with --max-seconds")
+        if formations:
+            if every == "sections":
+                times = section_times(feats.features[:total], self.cfg.fps)
+            elif isinstance(every, (int, float)) and np.isfinite(every) and every > 0:
+                times = list(np.arange(0.0, total / self.cfg.fps, float(every)))
+            else:
+                raise TroupeError(f"--every must be a positive number of seconds or 'sections', got {every!r}")
+            keyframes = formation_keyframes(list(formations), dancers, times, total / self.cfg.fps)
+        if keyframes is not None:
+            if keyframes.num_dancers != dancers:
+                raise TroupeError(f"the keyframes list {keyframes.num_dancers} dancers but --dancers is {dancers}")
+            check_within(keyframes, total / self.cfg.fps)  # before the model runs, not after
+            start, formation_name = keyframes.positions[0], None
+        pos0 = self._start_positions(dancers, seed, formation_name, start)
+        bf16 = resolve_precision(precision) == "bf16"
+        meta["precision"] = "bf16" if bf16 else "fp32"
+        meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground), steps=bool(steps and foot_lock))
+        if temperature != 1.0:
+            meta["temperature"] = float(temperature)
+        meta["unison"] = float(unison)
+        if latents is not None:
+            want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
+            if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
+                raise TroupeError(f"latents must be {want} windows of ({dancers}, {self.cfg.phase_channels}) phase "
+                                  f"parameters for this music and duration, got {len(latents)}")
+            meta["latents"] = "given"
+        poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
+                                            keyframes, bf16, feats.beat_positions if beat_snap else None, sway, latents,
+                                            float(temperature), float(unison))
+        log.info("forward kinematics%s", " and foot locking" if foot_lock else "")
+        # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
+        joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
+        for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
+            p, r = np.asarray(poses[part]), root[part]
+
+            def found(joints, part=part):  # the model's contacts or the motion's own
+                return footlock.detect_contacts(np.asarray(contacts[part]), joints, self.cfg.fps)
+
+            if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
+                # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
+                # and the contacts to lock work on the joints foot_lock computes
+                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
+                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=ground)
+            else:
+                j = skeleton.smpl_to_joints(p, r)
+                if ground:
+                    offset = footlock.ground_offset(j, found(j))
+                    r = np.array(r, np.float32)
+                    r[..., 1] += offset
+                    j[..., 1] += offset[..., None]
+            poses[part], root[part] = p, r
+            joints[part] = j
+            spill.release(poses, joints, contacts)
+        log.info("separating bodies that touch")
+        joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
+        return Choreography(poses, root, joints, self.cfg.fps, meta)
+
+    @torch.no_grad()
+    def encode(self, smpl_poses: np.ndarray, root_trans: np.ndarray, music: audio.MusicFeatures) -> list[PhaseParams]:
+        """The encoder's posterior means of a group dance, one per generation window.
+
+        Passed to :meth:`generate` as ``latents`` with the same music (``duration`` = t / fps when
+        the music is longer than the dance), they re-dance it through
+        the decoder, the global motion predictor and every generation step, with the prior left
+        out: what the model would make of a perfect prior (``benchmarks/quality.py`` scores it).
+
+        Args:
+            smpl_poses: (n, t, 72) axis-angle radians; root_trans: (n, t, 3) metres; t >= the
+                model's window.
+            music: features of at least t frames at the model's frame rate.
+        Returns:
+            one :class:`PhaseParams` per window of :func:`window_starts` (t, window), fields (n, d),
+            spreads -inf (points).
+        """
+        model, w = self.model, self.cfg.window
+        poses = torch.as_tensor(np.asarray(smpl_poses, dtype=np.float32))
+        trans = torch.as_tensor(np.asarray(root_trans, dtype=np.float32))
+        if poses.ndim != 3 or poses.shape[-1] != 3 * skeleton.NUM_JOINTS or trans.shape != poses.shape[:2] + (3,):
+            raise TroupeError(f"encode needs poses (n, t, {3 * skeleton.NUM_JOINTS}) and root (n, t, 3), "
+                              f"got {tuple(poses.shape)} and {tuple(trans.shape)}")
+        t = poses.shape[1]
+        if t < w or music.num_frames < t:
+            raise TroupeError(f"encode needs at least {w} frames of motion and as many of music, "
+                              f"got {t} frames of motion and {music.num_frames} of music")
+        feats = torch.from_numpy(np.ascontiguousarray(music.features, dtype=np.float32))
+        out = []
+        for s in window_starts(t, w):
+            target = model.motion_norm.normalize(canonicalize(model.layout.pack(poses[:, s:s + w], trans[:, s:s + w]),
+                                                              model.layout))
+            emb = model.embed_music(feats[None, s:s + w])
+            out.append(model.encoder(target[None], emb).sample(scale=0.0).index(0))
+        return out
+
+    # ------------------------------------------------------------------ internals
+    def _start_positions(self, n, seed, name, start) -> np.ndarray:
+        if start is not None:
+            pos = np.asarray(start, dtype=np.float32)
+            if pos.shape != (n, 2):
+                raise TroupeError(f"need {n} start positions of [x, z], got shape {pos.shape}")
+            check_spacing(pos)
+            return pos
+        if name is None and self.info.get("start_mixture"):
+            return sample_start_positions(self.info["start_mixture"], n, seed=seed)
+        return formation(name or "grid", n, seed=seed)
+
+    @staticmethod
+    def _precision(bf16: bool):
+        """Autocast the model's matmuls to bfloat16 (weights stay fp32; outputs are cast back); the
+        decoder's and the global predictor's edge layers opt out (:func:`troupe.model.layers.fp32_layer`)."""
+        return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
+
+    @torch.no_grad()
+    def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
+               on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
+               bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
+               latents: list[PhaseParams] | None = None, temperature: float = 1.0,
+               unison: float = DEFAULT_UNISON):
+        model, w = self.model, self.cfg.window
+        n, total = len(pos0), len(features)
+        music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+        if total < w:  # short music: decode one full window over the music played in a loop
+            music = music[torch.arange(w) % total]
+        frames = max(total, w)
+        starts = window_starts(frames, w)
+        weights = blend_weights(starts, w)
+        g = torch.Generator().manual_seed(int(seed))
+        model_s, started = 0.0, time.perf_counter()
+        d = self.cfg.phase_channels
+        eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
+        if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
+            eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
+            eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
+        eps_a, eps_s = temperature * eps_a, temperature * eps_s
+
+        spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
+        rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)
+        contacts = spill.allocate((n, frames, len(skeleton.FOOT_JOINTS)), spilled)
+        height = np.zeros((n, frames), np.float32)
+        vel = np.zeros((n, frames, 2), np.float32)
+        root_xz = np.zeros((n, frames, 2), np.float32)
+        root_xz[:, 0] = pos0
+        # where each dancer belongs (integrate_home): its place; keyframes are followed after (follow_paths),
+        # so that dancers with one latent keep paths of one shape, whatever their keyframes
+        home = torch.from_numpy(np.asarray(pos0, np.float32))
+        rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
+        root_slice = model.layout.slices["root_trans"]
+        prev: tuple[PhaseParams, int] | None = None
+        log.info("generating %d dancer%s x %.1f s in %d windows", n, "s" * (n != 1), total / self.cfg.fps, len(starts))
+        bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
+        for wi, s in enumerate(starts):
+            # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
+            # drift the periodic curve by a large fraction of a cycle over a window
+            tick = time.perf_counter()
+            prior, kv = model.prior_for(music[None, s:s + w])
+            model_s += time.perf_counter() - tick
+            prior = prior.index(0)  # (d,)
+            if latents is not None:  # given phase parameters (encode) instead of prior samples
+                z = latents[wi]
+            else:
+                z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
+                                offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
+                                amp_log_std=prior.amp_log_std.expand(n, -1),
+                                shift_log_std=prior.shift_log_std.expand(n, -1))
+            prev = (z, s)
+            # positions at the window start are final (all earlier windows are blended in)
+            start_xz = root_xz[:, s]
+            colours = colour_graph(start_xz, self.cfg.neighbours)
+            win_xz = np.zeros((n, w, 2), np.float32)
+            t_idx = torch.arange(w)
+            for c in range(int(colours.max()) + 1):
+                members = np.flatnonzero(colours == c)
+                earlier = np.flatnonzero(colours < c)
+                for chunk in np.array_split(members, max(1, math.ceil(len(members) / batch))):
+                    zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
+                    tick = time.perf_counter()
+                    with self._precision(bf16):
+                        local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
+                    nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
+                    with self._precision(bf16):
+                        v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
+                    v, h = v.float(), h.float()
+                    model_s += time.perf_counter() - tick
+                    raw = model.motion_norm.denormalize(local)[0]
+                    if sway:  # the predictor's travel and height plus the fast part of the decoder's root
+                        decoder_root = raw[..., root_slice]
+                        v = v + root_sway(decoder_root[..., [0, 2]], self.cfg.fps)[None]
+                        h = h + root_bounce(decoder_root[..., 1], self.cfg.fps)[None]
+                    wt = torch.from_numpy(weights[wi])[None, :, None]
+                    rot6d[chunk, s:s + w] += (raw[..., rot_slice] * wt).numpy()
+                    contacts[chunk, s:s + w] += (raw[..., contact_slice] * wt).numpy()
+                    height[chunk, s:s + w] += (h[0] * wt[..., 0]).numpy()
+                    vel[chunk, s:s + w] += (v[0] * wt).numpy()
+                    win_xz[chunk] = integrate_home(torch.from_numpy(start_xz[chunk]), v[0], home[chunk],
+                                                   self.cfg.fps).numpy()
+                    if spilled:  # hand back this chunk's pages now, not after the whole window
+                        spill.release(rot6d, contacts)
+            end = starts[wi + 1] if wi + 1 < len(starts) else frames
+            if end < frames:  # one frame more: the next window starts from it
+                end += 1
+            root_xz[:, s:end] = integrate_home(torch.from_numpy(start_xz), torch.from_numpy(vel[:, s:end]), home,
+                                               self.cfg.fps).numpy()
+            spill.release(rot6d, contacts)
+            bar.update(1)
+            if on_progress is not None:
+                on_progress((wi + 1) / len(starts))
+        bar.close()
+        root_xz = root_xz[:, :total]
+        if beats is not None:
+            log.info("beat snap: re-timing each dancer onto the music's beats")
+            beat_snap.snap_dance(rot6d, contacts, height, root_xz, beats, total, self.cfg.fps,
+                                 _dancer_chunks(n, total))
+        if keys is not None:
+            log.info("following the keyframes")
+            root_xz = follow_paths(root_xz, keys, self.cfg.fps)
+        log.info("separating paths that collide")
+        root_xz = resolve_collisions(root_xz)
+        log.info("joint angles")
+        poses = spill.allocate((n, total, skeleton.NUM_JOINTS * 3), spilled)
+        for part in _dancer_chunks(n, total):
+            d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)
+            poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
+            if keys is not None:
+                poses[part] = follow_facing(poses[part], keys.subset(part), self.cfg.fps)
+            spill.release(rot6d, poses)
+        del rot6d
+        root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
+        self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
+        return poses, root.astype(np.float32), contacts[:, :total]
+
+    def _neighbours(self, start_xz, chunk, earlier, win_xz):
+        """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative
+        to its own window start, and their mask (c, k)."""
+        k, w = self.cfg.neighbours, self.cfg.window
+        nb = torch.zeros(len(chunk), k, w, 2)
+        ok = torch.zeros(len(chunk), k, dtype=torch.bool)
+        if len(earlier):
+            kk = min(k, len(earlier))
+            _, idx = cKDTree(start_xz[earlier]).query(start_xz[chunk], kk)
+            idx = earlier[np.asarray(idx).reshape(len(chunk), kk)]
+            rel = win_xz[idx] - start_xz[chunk][:, None, None, :]
+            nb[:, :kk] = torch.from_numpy(rel)
+            ok[:, :kk] = True
+        return nb, ok
+

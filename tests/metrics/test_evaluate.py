@@ -1,0 +1,116 @@
+"""``troupe evaluate`` on the synthetic dataset and on generated choreography files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from troupe.data import gdance
+from troupe.metrics.evaluate import COLUMNS, evaluate, format_table, seed_summary, seed_wins
+from troupe.outputs.choreography import Choreography, file_sha256
+
+from cli_helpers import assert_one_line_error as _one_line_error
+from cli_helpers import run_cli as _run
+
+
+def _write_generated(small_dataset, folder, names, noise=0.0, music="path", seed=0):
+    """Choreography files of dataset sequences plus pose noise (radians); ``music`` is "path", "none"."""
+    rng = np.random.default_rng(seed)
+    folder.mkdir(exist_ok=True)
+    for name in names:
+        poses, trans, _ = gdance.read_motion(small_dataset / "motions_smpl" / f"{name}.pkl")
+        poses = poses + rng.normal(0, noise, poses.shape).astype(np.float32) if noise else poses
+        meta = {}
+        if music == "path":
+            wav = gdance.find_music(small_dataset, name)
+            meta = {"music": str(wav), "music_sha256": file_sha256(wav)}
+        Choreography.from_smpl(poses, trans, fps=30, **meta).save(folder / f"{name}.npz")
+    return folder
+
+
+def test_evaluate_a_dataset_split_with_the_floor(small_dataset, tmp_path, capsys):
+    out = tmp_path / "metrics.json"
+    argv = ["evaluate", str(small_dataset), "--reference", str(small_dataset), "--generated-split", "train",
+            "--out", str(out), "--quiet"]
+    code, stdout, _ = _run(argv, capsys)
+    assert code == 0, stdout
+    for _, heading, _ in COLUMNS:
+        assert heading in stdout
+    assert "floor (train vs test)" in stdout
+    data = json.loads(out.read_text())
+    assert data["reference"]["split"] == "test" and data["generated"]["split"] == "train"
+    metrics = data["metrics"]
+    assert set(metrics) >= {"fid_k", "fid_g", "div_k", "div_g", "mmc", "bas", "bas_fact", "pfc", "gmr", "gmc", "tif"}
+    assert metrics == data["floor_metrics"]  # the generated set is the train split itself
+    assert metrics["fid_k"] > 0 and 0 <= metrics["mmc"] <= 1 and -100 <= metrics["gmc"] <= 100
+    assert metrics["gmr"] is None  # one test group: a Frechet distance needs two
+    # an existing output is kept unless --overwrite is given
+    before = out.read_text()
+    code, _, err = _run(argv, capsys)
+    assert code == 2 and out.read_text() == before
+    _one_line_error(err)
+    code, _, _ = _run(argv + ["--overwrite", "--no-floor"], capsys)
+    assert code == 0 and json.loads(out.read_text())["floor_metrics"] is None
+
+
+def test_test_split_against_itself_scores_zero_fid(small_dataset, tmp_path):
+    test = gdance.read_split(small_dataset, "test")
+    exact = _write_generated(small_dataset, tmp_path / "exact", test)
+    result = evaluate(exact, small_dataset, floor=False, progress=False)
+    assert result.metrics["fid_k"] < 1e-3 and result.metrics["fid_g"] < 1e-3
+    same = evaluate(small_dataset, small_dataset, floor=False, progress=False)  # the dataset folder itself
+    assert same.metrics["fid_k"] < 1e-3
+    assert result.metrics["mmc"] == pytest.approx(same.metrics["mmc"], abs=1e-6)
+    published = evaluate(exact, small_dataset, floor=False, published_bug=True, progress=False)
+    assert published.metrics["fid_k"] < 1e-3 and "--published-bug" in format_table(published)
+    assert published.metrics["gmc"] != pytest.approx(result.metrics["gmc"])  # its frame features change too
+    noisy = _write_generated(small_dataset, tmp_path / "noisy", test, noise=0.05)
+    worse = evaluate(noisy, small_dataset, floor=False, progress=False)
+    assert worse.metrics["fid_k"] > 1.0 and worse.metrics["pfc"] > result.metrics["pfc"]
+    assert worse.metrics["gmc"] < result.metrics["gmc"]
+
+
+def test_generated_files_find_their_music_or_are_noted(small_dataset, tmp_path):
+    names = gdance.read_split(small_dataset, "train")
+    folder = _write_generated(small_dataset, tmp_path / "gen", names[:2], noise=0.02, music="path")
+    _write_generated(small_dataset, folder, names[2:3], noise=0.02, music="none")  # a reference name: its music
+    unknown = Choreography.load(folder / f"{names[0]}.npz")
+    Choreography(unknown.smpl_poses, unknown.root_trans, unknown.joints, 30).save(folder / "mystery.npz")
+    result = evaluate(folder, small_dataset, progress=False)
+    assert result.info["generated"]["groups"] == 4
+    assert len(result.notes) == 1 and "mystery.npz" in result.notes[0] and "beat alignment skipped" in result.notes[0]
+    assert np.isfinite(result.metrics["mmc"]) and result.floor is not None
+    table = format_table(result)
+    assert table.splitlines()[1].startswith("generated") and "floor" in table.splitlines()[2]
+
+
+def test_user_errors_are_one_line(small_dataset, tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    cases = [
+        ["evaluate", str(tmp_path / "missing"), "--reference", str(small_dataset)],
+        ["evaluate", str(empty), "--reference", str(small_dataset)],
+        ["evaluate", str(small_dataset), "--reference", str(empty)],
+        ["evaluate", str(small_dataset), "--reference", str(tmp_path / "nowhere")],
+    ]
+    for argv in cases:
+        code, _, err = _run(argv + ["--quiet"], capsys)
+        assert code == 2, argv
+        _one_line_error(err)
+
+
+def test_seed_summary_and_wins():
+    seeds = [{"fid_k": 40.0, "bas": 0.5, "div_k": 9.0}, {"fid_k": 44.0, "bas": 0.3, "div_k": float("nan")},
+             {"fid_k": 48.0, "bas": 0.4, "div_k": 11.0}]
+    s = seed_summary(seeds)
+    assert s["mean"]["fid_k"] == pytest.approx(44.0) and s["sd"]["fid_k"] == pytest.approx(4.0)
+    assert s["mean"]["div_k"] == pytest.approx(10.0)  # the undefined seed is left out
+    assert seed_summary(seeds[:1])["sd"]["bas"] == 0.0
+    # lower FID_k and higher BAS win; Div_k has no direction (closest to the data's), so it is not counted
+    assert seed_wins(seeds, [{"fid_k": 45.0, "bas": 0.4, "div_k": 1.0}]) == {"fid_k": 2, "bas": 1}
+    rivals = [{"fid_k": 50.0, "bas": 0.2}, {"fid_k": 44.0, "bas": 0.2}, {"fid_k": 30.0, "bas": 0.9}]
+    assert seed_wins(seeds, rivals) == {"fid_k": 1, "bas": 2}  # a tie is no win
+    with pytest.raises(ValueError):
+        seed_wins(seeds, rivals[:2])
+    with pytest.raises(ValueError):
+        seed_summary([])
