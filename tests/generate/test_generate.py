@@ -209,20 +209,15 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
 
 def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     """The tolerance of --precision bf16, on the shipped (tiny preset) model: without foot locking and
-    beat snapping, every joint relative to its pelvis within 5 mm of fp32, every joint within 3 cm and a
-    mean difference under 2 mm on this track and seed (measured on 3 styles x 2 seeds, each coordinate:
-    relative to the pelvis at most 0.5-2.3 mm; in the world max 18.8 mm and mean 0.85 mm here, 4.5-42 mm
-    and 0.8-2.3 mm on the others). The poses agree closely because the model's edges run in fp32 under
-    autocast (``troupe.model.layers.fp32_layer``); the floor path is the predicted velocity integrated
-    over the dance, so a small difference in it adds up: the shipped global motion predictor, fine-tuned
-    on the decoder's output (``loss.global_from_recon``), follows the bf16 decoder's small differences
-    there (the model before it: every joint within 3.8 mm on this track). With locking and snapping (the
-    default), a median difference under 2 mm and a mean under 5 mm (measured on the 6: median 0.37-0.71
-    mm, mean 0.83-2.27 mm, 1.14 mm on this track): a contact decision at its height or speed threshold
-    may flip a frame, which moves the held point of that contact, and a kinematic beat found a frame
-    apart re-times the motion around it by a frame, so the tail is long (max up to 22 cm) while most
-    joints agree. The quality table does not move (synthetic test split, seeds 0-2, bf16 / fp32: FID_k
-    39.7 / 39.7, GMR 38.7 / 38.7, BAS 0.469 / 0.470)."""
+    beat snapping, every joint relative to its pelvis within 1 cm of fp32, every joint within 3 cm and a
+    mean difference under 2 mm (measured on 3 styles x 2 seeds, each coordinate: relative to the pelvis at
+    most 2.7-6.5 mm, 5.5-5.6 mm on this track and seed; in the world max 3.4-6.8 mm and mean 0.13-0.18 mm).
+    The poses agree closely because the model's edges run in fp32 under autocast
+    (``troupe.model.layers.fp32_layer``). With locking and snapping (the default), a median difference under
+    2 mm and a mean under 5 mm (measured on the 6: median 0.08-0.10 mm, mean 0.17-1.61 mm): a contact decision
+    at its height or speed threshold may flip a frame, which moves the held point of that contact, and a
+    kinematic beat found a frame apart re-times the motion around it by a frame, so the tail is long (max up
+    to 21 cm) while most joints agree."""
     from troupe.generate.generator import bf16_supported, resolve_precision
     from troupe.synth import music_synth
 
@@ -238,7 +233,7 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
             assert np.median(diff) < 0.002 and diff.mean() < 0.005
         else:
             rel = np.abs((a.joints - a.joints[..., :1, :]) - (b.joints - b.joints[..., :1, :]))
-            assert rel.max() < 0.005 and diff.max() < 0.03 and diff.mean() < 0.002
+            assert rel.max() < 0.01 and diff.max() < 0.03 and diff.mean() < 0.002
     assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")
 
 

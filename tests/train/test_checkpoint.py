@@ -148,15 +148,15 @@ def _other_value(default):
     return (not default) if isinstance(default, bool) else default + 1
 
 
-def test_the_shipped_model_loads_though_its_config_names_removed_options():
-    """The shipped file was written with every option of docs/experiments.md at its default: it loads,
-    the keys dropped, and holds no weights of a removed part."""
+def test_the_shipped_model_loads_and_holds_no_removed_part():
+    """The shipped file loads as the tiny preset's model, names no option of docs/experiments.md and holds
+    no weights of a removed part (files written before the removal: the tests below)."""
     from troupe.train.checkpoint import shipped_checkpoint
 
     model, cfg, ckpt = load_checkpoint(shipped_checkpoint())
     saved = ckpt["troupe"]["config"]
     for section, options in REMOVED.items():
-        assert len(set(options) & set(saved[section])) >= 5  # written before the removal
+        assert not set(options) & set(saved[section])
         assert not set(options) & set(getattr(cfg, section).__dataclass_fields__)
     assert cfg.model == preset("tiny").model
     assert set(model.state_dict()) == {k[len("model."):] for k in ckpt["state_dict"]}
