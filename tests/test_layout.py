@@ -112,3 +112,17 @@ def test_no_module_import_cycle():
     for m in sorted(MODULES):
         if m not in state:
             visit(m)
+
+
+def test_the_model_and_loss_configs_hold_no_dead_experiments():
+    """ModelConfig + LossConfig stay at most 36 fields (docs/experiments.md has what was removed), and no
+    removed option came back."""
+    import dataclasses
+
+    from troupe.config import REMOVED, LossConfig, ModelConfig
+
+    fields = {"model": {f.name for f in dataclasses.fields(ModelConfig)},
+              "loss": {f.name for f in dataclasses.fields(LossConfig)}}
+    assert len(fields["model"]) + len(fields["loss"]) <= 36
+    for section, names in fields.items():
+        assert not names & set(REMOVED[section])

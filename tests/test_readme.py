@@ -25,3 +25,11 @@ def test_readme_opens_with_the_two_commands():
     lines = README.read_text().splitlines()
     block = lines[lines.index("```bash") + 1:lines.index("```")]
     assert [line.split()[0:2] for line in block] == [["make", "demo"], ["make", "test"]]
+
+
+def test_readme_is_a_front_page():
+    """At most 300 lines: the detail lives in docs/, linked from it."""
+    text = README.read_text()
+    assert len(text.splitlines()) <= 300
+    for page in ("generation", "outputs", "training", "data", "metrics", "benchmarks", "experiments"):
+        assert f"(docs/{page}.md)" in text
