@@ -62,7 +62,7 @@ def test_the_top_level_holds_at_most_ten_modules():
 
 
 def test_the_stages_form_no_cycle():
-    order, seen = [], set()
+    seen = set()
 
     def visit(stage, path):
         assert stage not in path, f"stage cycle: {' -> '.join(path + [stage])}"
@@ -70,7 +70,6 @@ def test_the_stages_form_no_cycle():
             for dep in sorted(ALLOWED[stage]):
                 visit(dep, path + [stage])
             seen.add(stage)
-            order.append(stage)
 
     for stage in ALLOWED:
         visit(stage, [])

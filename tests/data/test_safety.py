@@ -31,7 +31,7 @@ from troupe.music import audio
 from troupe.outputs.choreography import Choreography
 from troupe.outputs.export.bvh import write_bvh
 from troupe.start_positions import load_start_file
-from troupe.train.trainer import load_checkpoint
+from troupe.train.checkpoint import load_checkpoint
 
 from cli_helpers import assert_one_line_error, run_cli
 

@@ -183,7 +183,7 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
     assert main(["bench", "--checkpoint", str(checkpoint), "--dancers", "1", "3", "--seconds", "3",
                  "--out", str(out)]) == 0
     result = json.loads(out.read_text())
-    from troupe.generate.generator import bf16_supported
+    from troupe.generate.precision import bf16_supported
 
     precisions = ["fp32", "bf16"] if bf16_supported() else ["fp32"]
     assert result["machine"]["bf16_native"] == bf16_supported()
@@ -218,7 +218,7 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     at its height or speed threshold may flip a frame, which moves the held point of that contact, and a
     kinematic beat found a frame apart re-times the motion around it by a frame, so the tail is long (max up
     to 21 cm) while most joints agree."""
-    from troupe.generate.generator import bf16_supported, resolve_precision
+    from troupe.generate.precision import bf16_supported, resolve_precision
     from troupe.synth import music_synth
 
     song = tmp_path / "song.wav"

@@ -13,7 +13,8 @@ from troupe import __version__
 from troupe.cli.main import main
 from troupe.config import preset
 from troupe.errors import TroupeError
-from troupe.train.trainer import load_checkpoint, train
+from troupe.train.checkpoint import load_checkpoint
+from troupe.train.trainer import train
 
 TINY = preset("tiny")
 FAST = TINY.replace(model=dataclasses.replace(TINY.model, window=64, width=32, ff=64, phase_channels=16),

@@ -50,9 +50,9 @@ from troupe.generate.keyframes import (
     formation_keyframes,
     section_times,
 )
-from troupe.generate.precision import PRECISIONS, bf16_supported, resolve_precision  # noqa: F401 (re-exported)
+from troupe.generate.precision import resolve_precision
 from troupe.generate.separation import resolve_collisions, separate_bodies
-from troupe.generate.windows import blend_weights, colour_graph, window_starts  # noqa: F401 (re-exported)
+from troupe.generate.windows import blend_weights, colour_graph, window_starts
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift

@@ -35,16 +35,7 @@ from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
 from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
 from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize, check_parts
-
-# the checkpoint functions are re-exported here for code that imports them from troupe.train.trainer
-from troupe.train.checkpoint import (
-    SHIPPED_NAME,
-    _first_and_more,
-    export_checkpoint,
-    load_checkpoint,
-    read_checkpoint,
-    shipped_checkpoint,
-)
+from troupe.train.checkpoint import _first_and_more, load_checkpoint, read_checkpoint
 from troupe.train.csvlog import AppendingCSVLogger
 
 log = logging.getLogger(__name__)
