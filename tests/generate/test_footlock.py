@@ -5,7 +5,8 @@ import pytest
 
 from troupe import metrics as M
 from troupe import skeleton
-from troupe.generate.footlock import HOLD_LEASH_M, detect_contacts, foot_lock, lock_targets
+from troupe.generate.footlock import (HOLD_LEASH_M, RELEASE_LIFT_M, detect_contacts, foot_lock, lifted,
+                                      lock_targets)
 from troupe.generate.generator import DanceGenerator
 from troupe.synth import music_synth
 
@@ -212,3 +213,40 @@ def test_generation_grounds_by_default_and_no_ground_turns_it_off(song, tmp_path
     from troupe.outputs.choreography import Choreography
 
     np.testing.assert_allclose(Choreography.load(tmp_path / "off.npz").joints, off.joints, atol=1e-6)
+
+
+def test_a_lifted_foot_is_released_whatever_the_contacts_say():
+    """The contact test passes a foot that rises slowly (under 10 cm, slower than 0.4 m/s): held, its
+    6 cm lift is flattened to the contact's mean; with ``release`` the lift is kept and the frames
+    with the foot down are still held."""
+    t = 60
+    poses = np.zeros((1, t, 72), np.float32)
+    poses[..., 4 * 3] = poses[..., 5 * 3] = 0.3  # knees a little bent
+    lift = np.zeros(t)
+    lift[20:50] = np.sin(np.linspace(0, np.pi, 30))  # left hip and knee flex and unflex over 1 s
+    poses[0, :, 1 * 3] = -0.3 * lift
+    poses[0, :, 4 * 3] += 0.6 * lift
+    root = np.zeros((1, t, 3), np.float32)
+    root[..., 1] = 0.9
+    root[0, :, 0] = np.linspace(0, 0.1, t)  # and the body creeps 10 cm forwards
+    before = skeleton.smpl_to_joints(poses, root)[0, :, 7]
+    height = before[:, 1] - before[:, 1].min()
+    assert 0.05 < height.max() < 0.1 and (np.linalg.norm(np.diff(before, axis=0), axis=-1) * 30 < 0.4).all()  # slow
+    contact = np.zeros((1, t, 2), bool)
+    contact[:, :, 0] = True  # what the contact test says
+    held = skeleton.smpl_to_joints(*foot_lock(poses, root, contact, leash=None))[0, :, 7]
+    freed = skeleton.smpl_to_joints(*foot_lock(poses, root, contact, leash=None, release=RELEASE_LIFT_M))[0, :, 7]
+    assert np.ptp(held[:, 1]) < 0.01  # flattened
+    assert freed[:, 1].max() - freed[:, 1].min() > 0.05  # the lift is kept
+    down = np.flatnonzero(height <= RELEASE_LIFT_M)
+    first = down[down < 20]  # the stretch before the lift is still held in place
+    assert np.ptp(freed[first[:-5], 0]) < 1e-3 < np.ptp(before[first[:-5], 0])
+
+
+def test_lifted_measures_each_ankle_from_its_own_floor():
+    h = np.full((2, 50, 2), 0.08)
+    h[0, 10:20, 0] += 0.05
+    h[1] += 1.0  # another dancer, higher up: its floor is its own
+    h[1, 30:35, 1] += 0.02
+    out = lifted(h, 0.03)
+    assert out[0, 10:20, 0].all() and out.sum() == 10

@@ -3,8 +3,8 @@
 Dimension legend: ``n`` dancers, ``t`` frames; poses are SMPL axis-angle (n, t, 72), the root
 translation (n, t, 3) metres, contacts (n, t, 2) booleans per leg (left, right).
 
-For each leg and each stretch of frames in contact, the ankle's world position is held at the
-stretch's mean; over :data:`BLEND_FRAMES` frames before and after, the held point is blended
+For each leg and each stretch of frames in contact with its ankle down (within
+:data:`RELEASE_LIFT_M` of its floor), the ankle's world position is held at the stretch's mean; over :data:`BLEND_FRAMES` frames before and after, the held point is blended
 in and out with a smoothstep. The hold is on a leash: a held ankle stays within
 :data:`HOLD_LEASH_M` (horizontally) of where the generated motion put it, and slides with the
 body beyond that. Without the leash, a foot held while the body travels on must jump back to
@@ -41,6 +41,16 @@ BLEND_FRAMES = 4
 MIN_CONTACT_FRAMES = 2
 #: Farthest (m, horizontally) a held ankle is kept from its own generated position (module docstring).
 HOLD_LEASH_M = 0.05
+#: A leg whose ankle is more than this (m) above its floor (the 2nd percentile of the dancer's ankle
+#: heights) is not held, whatever the contacts say: the generated motion has lifted it. The contact
+#: test (that of the training labels, :meth:`troupe.motion.MotionLayout.foot_contacts`: under 10 cm
+#: and slower than 0.4 m/s) also passes a foot that rises slowly a few centimetres, and holding it
+#: at its contact's mean height flattened the lift. Measured on the shipped model's dances (asc-music's
+#: three songs, 8 dancers x 60 s, :file:`benchmarks/motion.py`'s yardstick): 26-37 steps a minute with
+#: every contact held, 58-63 with this release; planted-foot skate 0.64-0.80 -> 0.72-0.88 cm/frame;
+#: airborne frames unchanged. 2 cm released more steps on one song and fewer on another, with more
+#: skate; 4 cm released fewer (see docs/experiments.md).
+RELEASE_LIFT_M = 0.03
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
@@ -70,6 +80,15 @@ def detect_contacts(predicted: np.ndarray, joints: np.ndarray, fps: int, thresho
     with torch.no_grad():
         moving = layout.foot_contacts(torch.as_tensor(np.asarray(joints, np.float32))).numpy()
     return leg_contacts(np.maximum(np.asarray(predicted) >= threshold, moving > 0.5).astype(np.float32))
+
+
+def lifted(ankle_height: np.ndarray, release: float = RELEASE_LIFT_M) -> np.ndarray:
+    """(n, t, 2) bool: the ankle, world height (n, t, 2) m, is more than ``release`` m above its floor,
+    the 2nd percentile of that ankle's heights over the dance."""
+    h = np.asarray(ankle_height)
+    if h.shape[1] == 0:
+        return np.zeros(h.shape, bool)
+    return h - np.percentile(h, 2, axis=1, keepdims=True) > release
 
 
 def _drop_short(c: np.ndarray, min_len: int) -> np.ndarray:
@@ -212,7 +231,7 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
               ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None,
-              floor: bool = False):
+              floor: bool = False, release: float | None = None):
     """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
@@ -230,6 +249,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         steps: wherever a dancer travels, its feet step along the path instead of being held
             (:func:`troupe.generate.stepping.plan_steps`: footfalls on ``beats``, frames as floats, at
             ``fps``), so travel never reads as gliding.
+        release: metres; a leg whose ankle is more than this above its floor (after ``ground``) is not
+            held, whatever ``contact`` says (:data:`RELEASE_LIFT_M` for contacts found in generated motion;
+            None: every contact is held).
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -251,6 +273,8 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         contact = contact(joints.numpy())
     ankle_idx = [leg[2] for leg in LEGS]
     ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
+    if release is not None:
+        contact = np.asarray(contact, bool) & ~lifted(ankles[..., 1], release)
     flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
                                   np.asarray(contact, bool).transpose(0, 2, 1).reshape(n * 2, t), blend)
     held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)

@@ -223,7 +223,8 @@ class DanceGenerator:
                 # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
                 # and the contacts to lock work on the joints foot_lock computes
                 p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
-                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=ground)
+                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=ground,
+                                             release=footlock.RELEASE_LIFT_M)
             else:
                 j = skeleton.smpl_to_joints(p, r)
                 if ground:
