@@ -250,3 +250,23 @@ def test_lifted_measures_each_ankle_from_its_own_floor():
     h[1, 30:35, 1] += 0.02
     out = lifted(h, 0.03)
     assert out[0, 10:20, 0].all() and out.sum() == 10
+
+
+def test_a_lift_keeps_its_shape_through_the_blend():
+    """Next to a contact the held point is blended in horizontally, but vertically the ankle keeps its
+    own lift, moved by the correction the contact needed at its edge: a foot that rises 1 cm a frame
+    after a contact held 2 cm lower rises 1 cm a frame in the targets."""
+    t = 30
+    ankles = np.zeros((1, t, 3))
+    ankles[0, :, 0] = np.arange(t) * 0.01  # drifting forwards
+    ankles[0, :10, 1] = 0.10 + np.linspace(0.0, 0.02, 10)  # creeping up 2 cm in the contact
+    ankles[0, 10:, 1] = 0.12 + 0.01 * np.arange(1, t - 9)  # then lifting off
+    contact = np.zeros((1, t), bool)
+    contact[0, :10] = True
+    targets, weight = lock_targets(ankles, contact, blend=4)
+    held = ankles[0, :10].mean(0)
+    after = np.arange(10, 14)  # the blend frames
+    assert (weight[0, after] > 0).all() and (weight[0, 15:] == 0).all()
+    np.testing.assert_allclose(targets[0, after, 0], held[0], atol=1e-6)  # horizontally the held point
+    np.testing.assert_allclose(targets[0, after, 1], ankles[0, after, 1] + held[1] - ankles[0, 9, 1], atol=1e-6)
+    assert (np.diff(targets[0, 9:14, 1]) > 0.009).all()  # rising all the way, not pulled down to the contact

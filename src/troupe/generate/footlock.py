@@ -4,14 +4,16 @@ Dimension legend: ``n`` dancers, ``t`` frames; poses are SMPL axis-angle (n, t, 
 translation (n, t, 3) metres, contacts (n, t, 2) booleans per leg (left, right).
 
 For each leg and each stretch of frames in contact with its ankle down (within
-:data:`RELEASE_LIFT_M` of its floor), the ankle's world position is held at the stretch's mean; over :data:`BLEND_FRAMES` frames before and after, the held point is blended
-in and out with a smoothstep. The hold is on a leash: a held ankle stays within
-:data:`HOLD_LEASH_M` (horizontally) of where the generated motion put it, and slides with the
-body beyond that. Without the leash, a foot held while the body travels on must jump back to
-its own path when the contact ends, and between two contacts a few frames apart it jumps from
-one held point to the next: measured on the shipped model's dances, ankles peaked at 10.6 m/s
-(the data's at 3.7) and 2.2 % of frames moved faster than 2 m/s (the data: 0.8 %); with a 5 cm
-leash, 4.1 m/s and 1.4 %, for a little more skating (1.62 -> 1.78 cm/frame). Then, per frame:
+:data:`RELEASE_LIFT_M` of its floor), the ankle's world position is held at the stretch's mean;
+over :data:`BLEND_FRAMES` frames before and after, the held point is blended in and out with a
+smoothstep (vertically, the contact's correction is, so that a lift keeps its shape). The hold
+is on a leash: a held ankle stays within :data:`HOLD_LEASH_M` (horizontally) of where the
+generated motion put it, and slides with the body beyond that. Without the leash, a foot held
+while the body travels on must jump back to its own path when the contact ends, and between two
+contacts a few frames apart it jumps from one held point to the next: measured on the shipped
+model's dances, ankles peaked at 10.6 m/s (the data's at 3.7) and 2.2 % of frames moved faster
+than 2 m/s (the data: 0.8 %); with a 5 cm leash, 4.1 m/s and 1.4 %, for a little more skating
+(1.62 -> 1.78 cm/frame). Then, per frame:
 
 1. the pelvis is lowered where a held ankle is out of the leg's reach (the drop is spread
    over neighbouring frames), so the root height agrees with the planted feet;
@@ -114,7 +116,12 @@ def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRA
     Returns:
         (targets (m, t, 3), weight (m, t) in [0, 1]): inside a contact the target is the
         contact's mean position with weight 1; ``blend`` frames either side keep the nearest
-        contact's target with a smoothstep weight; elsewhere weight 0.
+        contact's target horizontally, with a smoothstep weight, and vertically the ankle's own
+        height moved by the correction the contact needed at its nearest frame, so that a foot
+        lifting off or coming down keeps the shape of its lift (pulled towards the contact's
+        height instead, the start and end of every lift were cut: measured on the shipped
+        model's dances, asc-music's three songs, 8 dancers x 60 s, 58.5-62.5 steps a minute
+        against 62.0-65.0, skate 0.72-0.88 against 0.68-0.83 cm/frame); elsewhere weight 0.
     """
     m, t = contact.shape
     c = _drop_short(np.asarray(contact, bool), min_len)
@@ -139,6 +146,9 @@ def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRA
     near_label = np.take_along_axis(label, near, axis=1)
     weight = np.where(near_label > 0, weight, 0.0)
     targets = held[np.arange(m)[:, None] * (t + 1) + near_label]
+    own = np.asarray(ankles[..., 1], np.float64)
+    edge = np.take_along_axis(own, near, axis=1)  # the ankle's height at the nearest contact frame
+    targets[..., 1] = np.where(c, targets[..., 1], targets[..., 1] + own - edge)
     return targets.astype(np.float32), weight.astype(np.float32)
 
 
