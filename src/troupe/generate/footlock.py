@@ -43,8 +43,8 @@ BLEND_FRAMES = 4
 MIN_CONTACT_FRAMES = 2
 #: Farthest (m, horizontally) a held ankle is kept from its own generated position (module docstring).
 HOLD_LEASH_M = 0.05
-#: A leg whose ankle is more than this (m) above its floor (the 2nd percentile of the dancer's ankle
-#: heights) is not held, whatever the contacts say: the generated motion has lifted it. The contact
+#: A leg whose ankle is more than this (m) above its floor (the 2nd percentile of that ankle's
+#: heights over the dance, :func:`lifted`) is not held, whatever the contacts say: the generated motion has lifted it. The contact
 #: test (that of the training labels, :meth:`troupe.motion.MotionLayout.foot_contacts`: under 10 cm
 #: and slower than 0.4 m/s) also passes a foot that rises slowly a few centimetres, and holding it
 #: at its contact's mean height flattened the lift. Measured on the shipped model's dances (asc-music's
@@ -283,10 +283,11 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         contact = contact(joints.numpy())
     ankle_idx = [leg[2] for leg in LEGS]
     ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
+    contact = np.asarray(contact, bool)
     if release is not None:
-        contact = np.asarray(contact, bool) & ~lifted(ankles[..., 1], release)
+        contact = contact & ~lifted(ankles[..., 1], release)
     flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
-                                  np.asarray(contact, bool).transpose(0, 2, 1).reshape(n * 2, t), blend)
+                                  contact.transpose(0, 2, 1).reshape(n * 2, t), blend)
     held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
     target = ankles + weight[..., None] * leashed(held - ankles, leash)
