@@ -38,6 +38,11 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
+    * ``start_heading``: the decoder also reads the heading its window starts at (sin and cos of the
+      root's yaw on the window's first frame; in training the data's, in generation the heading the
+      windows before left the dancer at), so a window can hold a turn that an earlier one made
+      instead of decoding a mean heading. Its projection starts at zero, so a model fine-tuned
+      with it begins as the model it came from.
     """
 
     width: int = 512
@@ -59,6 +64,7 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
+    start_heading: bool = False
 
 
 @dataclass(frozen=True)
