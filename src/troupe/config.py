@@ -122,8 +122,8 @@ class OptimConfig:
     ``schedule`` ``"constant"`` keeps ``lr`` (the paper's); ``"cosine"`` warms up linearly over
     ``warmup_steps`` and then decays along a half cosine to ``min_lr_fraction * lr`` at ``max_steps``.
     ``train_only`` names the parts of the model the optimizer updates (of
-    :data:`troupe.model.pdvae.PARTS`, e.g. ``("prior",)`` to fit the prior to a fixed decoder);
-    empty, the default, trains them all.
+    :data:`troupe.model.pdvae.PARTS`, e.g. ``("prior",)`` to fit the prior to a fixed decoder, or
+    modules inside them by dotted path, e.g. ``("decoder.heading_in",)``); empty, the default, trains them all.
     """
 
     lr: float = 1e-4

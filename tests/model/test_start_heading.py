@@ -106,3 +106,14 @@ def test_generation_hands_a_turn_on_from_window_to_window(tmp_path, monkeypatch,
     else:
         assert all(torch.equal(h, torch.zeros(1, 3)) for h in handed)
         assert np.ptp(yaw, axis=1).max() < rate * w
+
+
+def test_train_only_takes_a_module_inside_a_part_by_its_dotted_path():
+    model = PDVAE(_cfg(True))
+    got = model.parts_parameters(("decoder.heading_in",))
+    assert [p.shape for p in got] == [(32, 2), (32,)]
+    assert len(model.parts_parameters(("decoder", "decoder.heading_in"))) == len(list(model.decoder.parameters()))
+    with pytest.raises(ValueError, match="no model part 'decoder.heading'"):
+        model.parts_parameters(("decoder.heading",))
+    with pytest.raises(ValueError, match="no model part 'decodr.heading_in'"):
+        model.parts_parameters(("decodr.heading_in",))

@@ -58,13 +58,15 @@ def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
     return out
 
 
-#: The model's trainable parts, by attribute name (``optim.train_only`` picks among them).
+#: The model's trainable parts, by attribute name (``optim.train_only`` picks among them, or modules inside
+#: them by dotted path, e.g. ``decoder.heading_in``).
 PARTS: tuple[str, ...] = ("music", "encoder", "prior", "decoder", "global_motion")
 
 
 def check_parts(names: tuple[str, ...]) -> None:
-    """Raise ValueError naming any of ``names`` that is not one of :data:`PARTS`."""
-    unknown = sorted(set(names) - set(PARTS))
+    """Raise ValueError naming any of ``names`` that is neither one of :data:`PARTS` nor a dotted path
+    starting with one (whether the path exists is checked by :meth:`PDVAE.parts_parameters`)."""
+    unknown = sorted(n for n in set(names) if n.split(".")[0] not in PARTS)
     if unknown:
         raise ValueError(f"no model part {', '.join(map(repr, unknown))}; the parts are {', '.join(PARTS)}")
 
@@ -90,7 +92,17 @@ class PDVAE(nn.Module):
         check_parts(names)
         if not names:
             return list(self.parameters())
-        return [p for name in PARTS if name in names for p in getattr(self, name).parameters()]
+        out, seen = [], set()
+        for name in names:
+            try:
+                module = self.get_submodule(name)
+            except AttributeError:
+                raise ValueError(f"no model part {name!r} in this model") from None
+            for p in module.parameters():
+                if id(p) not in seen:
+                    seen.add(id(p))
+                    out.append(p)
+        return out
 
     def embed_music(self, music: torch.Tensor) -> torch.Tensor:
         """Raw music features (b, t, f) -> embeddings (b, t, c)."""
