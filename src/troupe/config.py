@@ -38,11 +38,6 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
-    * ``start_heading``: the decoder also reads the heading its window starts at (sin and cos of the
-      root's yaw on the window's first frame; in training the data's, in generation the heading the
-      windows before left the dancer at), so a window can hold a turn that an earlier one made
-      instead of decoding a mean heading. Its projection starts at zero, so a model fine-tuned
-      with it begins as the model it came from.
     """
 
     width: int = 512
@@ -64,7 +59,6 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
-    start_heading: bool = False
 
 
 @dataclass(frozen=True)
@@ -123,7 +117,7 @@ class OptimConfig:
     ``warmup_steps`` and then decays along a half cosine to ``min_lr_fraction * lr`` at ``max_steps``.
     ``train_only`` names the parts of the model the optimizer updates (of
     :data:`troupe.model.pdvae.PARTS`, e.g. ``("prior",)`` to fit the prior to a fixed decoder, or
-    modules inside them by dotted path, e.g. ``("decoder.heading_in",)``); empty, the default, trains them all.
+    modules inside them by dotted path, e.g. ``("decoder.head",)``); empty, the default, trains them all.
     """
 
     lr: float = 1e-4
@@ -180,7 +174,7 @@ def _plain(value: Any) -> Any:
 #: other value names a model or a training this troupe no longer builds, and is refused.
 REMOVED: dict[str, dict[str, Any]] = {
     "model": {"global_music": False, "prior_modes": 0, "prior_bank": 0, "mode_group": False, "mode_scale": 1.0,
-              "canonical_heading": False, "global_anchor": False},
+              "canonical_heading": False, "global_anchor": False, "start_heading": False},
     "loss": {"free_bits": 0.0, "prior_energy": 0.0, "prior_energy_local": False, "prior_energy_sway": False,
              "prior_energy_relative": False, "prior_pose_range": 0.0, "energy_grounded": 0.0, "prior_modes": 0.0,
              "global_from_prior": 0.0},

@@ -307,6 +307,25 @@ def test_train_only_updates_the_named_parts_and_refuses_unknown_ones(run, small_
     with pytest.raises(TroupeError, match="no model part 'decodr'"):
         train(small_dataset, tmp_path / "bad", bad, progress=False)
     assert not (tmp_path / "bad").exists()
+    with pytest.raises(TroupeError, match="no model part 'decoder.heads' in this model"):
+        train(small_dataset, tmp_path / "bad", override(FAST, ["optim.train_only=decoder.heads"]), progress=False)
+    assert not (tmp_path / "bad").exists()
     with pytest.raises(TroupeError, match="cannot change on --resume"):
         train(small_dataset, tmp_path / "ft", override(cfg, ["optim.train_only=decoder"]), resume=True,
               progress=False)
+
+
+def test_train_only_takes_a_module_inside_a_part_by_its_dotted_path(run, small_dataset, tmp_path):
+    """optim.train_only=decoder.head: only the decoder's output layer moves."""
+    from troupe.config import override
+
+    cfg = override(FAST, ["optim.train_only=decoder.head", "optim.max_steps=2", "optim.val_every=2"])
+    source, _, _ = load_checkpoint(run.last_checkpoint)
+    assert [p.shape for p in source.parts_parameters(("decoder.head",))] == [source.decoder.head.weight.shape,
+                                                                             source.decoder.head.bias.shape]
+    assert len(source.parts_parameters(("decoder", "decoder.head"))) == len(list(source.decoder.parameters()))
+    result = train(small_dataset, tmp_path / "ft", cfg, init=run.last_checkpoint, progress=False)
+    tuned, _, _ = load_checkpoint(result.last_checkpoint)
+    before, after = source.state_dict(), tuned.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved == {"decoder.head.weight", "decoder.head.bias"}, sorted(moved)

@@ -11,9 +11,7 @@ How one track of any length becomes one continuous dance:
    window is chosen so every phase channel continues the previous window's periodic
    curve at the middle of their overlap (the closed-form curve extended in time).
 3. Dancers are decoded in batches of bounded size. Overlapping windows are cross-faded
-   (linear weights summing to one); 6D rotations are blended and re-orthonormalised. A model
-   with ``start_heading`` decodes each window from the heading the windows before left the
-   dancer at, so a turn is held from window to window.
+   (linear weights summing to one); 6D rotations are blended and re-orthonormalised.
 4. Global motion, window by window: the k-nearest-neighbour graph of the dancers'
    positions at the window start is coloured so no two neighbours share a colour; one
    batched pass per colour predicts root velocity and height, each dancer conditioned on
@@ -351,10 +349,6 @@ class DanceGenerator:
             # positions at the window start are final (all earlier windows are blended in)
             start_xz = root_xz[:, s]
             colours = colour_graph(start_xz, self.cfg.neighbours)
-            # the heading the windows before left each dancer at (frame s is theirs: this window's weight there is
-            # nearly 0); the first window starts facing the audience, as the data's clips do
-            heading = (skeleton.sixd_heading(torch.from_numpy(np.asarray(rot6d[:, s, :6], np.float32)))
-                       if wi > 0 else torch.zeros(n)) if self.cfg.start_heading else None
             win_xz = np.zeros((n, w, 2), np.float32)
             t_idx = torch.arange(w)
             for c in range(int(colours.max()) + 1):
@@ -364,8 +358,7 @@ class DanceGenerator:
                     zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
                     tick = time.perf_counter()
                     with self._precision(bf16):
-                        local = model.decoder(model.curve(zc, w), kv,
-                                              None if heading is None else heading[chunk][None]).float()  # (1, c, w, D)
+                        local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     with self._precision(bf16):
                         v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])

@@ -1,7 +1,6 @@
 """Decoder p(motion | z, music): Transformer decoder blocks with the periodic curve as query and the
 music as keys/values, a skip connection of the phase curve into every block, non-autoregressive
-(a whole window in one pass), and a linear head to the frame vector. With ``ModelConfig.start_heading``
-every frame's token also reads the heading the window starts at.
+(a whole window in one pass), and a linear head to the frame vector.
 
 The music keys/values of every block are computed once per track (:meth:`Decoder.music_kv`)
 and shared by all dancers by broadcasting.
@@ -28,29 +27,15 @@ class Decoder(nn.Module):
         self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout) for _ in range(cfg.blocks))
         self.norm = nn.LayerNorm(cfg.width)
         self.head = nn.Linear(cfg.width, cfg.motion_dim)
-        self.heading_in = None
-        if cfg.start_heading:  # zero at first: a fine-tuning with it starts as the model it came from
-            self.heading_in = nn.Linear(2, cfg.width)
-            nn.init.zeros_(self.heading_in.weight)
-            nn.init.zeros_(self.heading_in.bias)
 
     def music_kv(self, music: torch.Tensor) -> list[KV]:
         """Embedded music (b, t, c) -> per block keys/values (b, h, t, e), shared by every dancer."""
         return [block.cross_attn.project_kv(music) for block in self.blocks]
 
-    def forward(self, curve: torch.Tensor, music_kv: list[KV], heading: torch.Tensor | None = None) -> torch.Tensor:
-        """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim).
-
-        ``heading`` (b, m) radians: the root's yaw on the window's first frame
-        (:func:`troupe.skeleton.sixd_heading`), read when the model has ``start_heading``; None: 0, facing +z.
-        """
+    def forward(self, curve: torch.Tensor, music_kv: list[KV]) -> torch.Tensor:
+        """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim)."""
         # the curve's projections and the head run in fp32 under autocast (see fp32_layer)
         h = fp32_layer(self.curve_in, curve)
-        if self.heading_in is not None:
-            if heading is None:
-                heading = torch.zeros(curve.shape[:-2], device=curve.device)
-            yaw = torch.stack((torch.sin(heading), torch.cos(heading)), dim=-1).float()
-            h = h + fp32_layer(self.heading_in, yaw).unsqueeze(-2)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         for block, skip, kv in zip(self.blocks, self.skips, music_kv):
             h = block(h + fp32_layer(skip, curve), kv)

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from troupe import skeleton
 from troupe.config import ModelConfig
 from troupe.model.decoder import Decoder
 from troupe.model.encoder import Encoder
@@ -59,7 +58,7 @@ def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
 
 
 #: The model's trainable parts, by attribute name (``optim.train_only`` picks among them, or modules inside
-#: them by dotted path, e.g. ``decoder.heading_in``).
+#: them by dotted path, e.g. ``decoder.head``).
 PARTS: tuple[str, ...] = ("music", "encoder", "prior", "decoder", "global_motion")
 
 
@@ -136,7 +135,7 @@ class PDVAE(nn.Module):
         prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
         music_kv = self.decoder.music_kv(emb)
-        recon = self.decoder(self.curve(z, t), music_kv, self.start_heading(motion) if self.cfg.start_heading else None)
+        recon = self.decoder(self.curve(z, t), music_kv)
         # global motion from the true local motion (teacher forcing; or, with global_from_recon,
         # the decoder's) and the true paths of the neighbours a dancer would see at generation time
         root_slice = self.layout.slices["root_trans"]
@@ -157,12 +156,6 @@ class PDVAE(nn.Module):
                            root_velocity=velocity, root_height=height,
                            root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
 
-    def start_heading(self, motion: torch.Tensor) -> torch.Tensor:
-        """The root's heading (b, m) radians on the first frame of raw motion windows (b, m, t, motion_dim):
-        what the decoder reads with ``ModelConfig.start_heading``."""
-        rot = self.layout.slices["rot6d"]
-        return skeleton.sixd_heading(motion[..., 0, rot.start:rot.start + 6])
-
     def _decoded_bounce(self, decoded: torch.Tensor) -> torch.Tensor:
         """The bounce (b, m, t) m generation adds to the predictor's height: :func:`root_bounce` of a
         decoding's root height. ``decoded``: normalised canonical motion (b, m, t, motion_dim)."""
@@ -176,12 +169,10 @@ class PDVAE(nn.Module):
         return self.prior(emb), self.decoder.music_kv(emb)
 
     @torch.no_grad()
-    def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None,
-               heading: torch.Tensor | None = None) -> torch.Tensor:
-        """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim); ``heading`` (b, m) radians
-        the windows start at (with ``ModelConfig.start_heading``; None: facing +z)."""
+    def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
+        """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim)."""
         curve = self.curve(z, self.cfg.window if frames is None else frames)
-        return self.motion_norm.denormalize(self.decoder(curve, music_kv, heading))
+        return self.motion_norm.denormalize(self.decoder(curve, music_kv))
 
     @torch.no_grad()
     def sample(self, music: torch.Tensor, num_dancers: int, generator: torch.Generator | None = None,

@@ -271,6 +271,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     if len(dm.train_set) == 0:
         raise TroupeError(f"no training windows of {cfg.model.window} frames in {data}")
     module = PDVAEModule(cfg.to_dict())
+    try:  # a dotted path inside a part, e.g. decoder.head, must exist in this model
+        module.model.parts_parameters(cfg.optim.train_only)
+    except ValueError as exc:
+        raise TroupeError(f"optim.train_only: {exc}") from None
     module.start_mixture = start_mixture_of(dm.train_set.sequences, cfg.seed)
     report = init_from(module.model, init) if init is not None else None
     if report is None and ckpt_path is None:
