@@ -27,15 +27,20 @@ def pytest_configure(config):
     librosa caches its numba kernels on disk (cache=True). In a fresh environment two
     pytest-xdist workers compiling the same kernel at once write that cache concurrently,
     and the half-written entry later crashes every process that loads it (a segmentation
-    fault in piptrack). The xdist controller runs this hook before it starts the workers.
+    fault in piptrack, and in librosa's own beat tracker, which only the tests call, when both
+    cases of test_librosa_tracks_the_true_beat ran at once). The xdist controller runs this hook
+    before it starts the workers.
     """
     if hasattr(config, "workerinput"):
         return  # a worker: the controller already did it
+    import librosa
+
     from troupe.music import audio
     from troupe.synth import music_synth
 
     track = music_synth.synthesize("house", 3.0, seed=0)
     audio.extract_features(track.wave, track.sr)
+    librosa.beat.beat_track(y=track.wave, sr=track.sr)  # as the tests call it
 
 
 # Two test workers share two cores: one torch thread each avoids oversubscription (small ops

@@ -23,6 +23,7 @@ def test_a_still_dancer_is_planted_and_still():
     stats = motion.clip_stats(joints, rot, root, FPS)
     assert stats["skate_cm"] == 0 and stats["contact_frac"] > 0.4
     assert stats["steps_per_min"] == 0 and stats["yaw_range_deg"] == 0 and stats["airborne_frac"] == 0
+    assert stats["turning_frac"] == 0 and stats["facing_back_frac"] == 0
     assert stats["knee95_deg"] < 12  # the rest pose: SMPL's thigh and shin are not quite in line (10 degrees)
     assert stats["local_speed"] == 0 and stats["centroid_drift_m"] == 0
 
@@ -48,6 +49,13 @@ def test_steps_turns_and_flight():
     stats = motion.dancer_stats(joints, rot, root, FPS)
     assert stats["steps_per_min"][0] == 3 / (120 / FPS) * 60
     assert abs(stats["yaw_range_deg"][0] - 360) < 1e-6
+    assert stats["turning_frac"][0] == 1  # 90 degrees/s throughout
+    assert abs(stats["facing_back_frac"][0] - 90 / 360) < 2 / 120  # headings 135-225 degrees: a quarter of the turn
+    rot[0, 60:] = leg_ik.rot_y(np.full(60, np.pi))  # half turned, then held facing back
+    rot[0, :60] = leg_ik.rot_y(np.linspace(0, np.pi, 60))
+    held = motion.dancer_stats(joints, rot, root, FPS)
+    assert abs(held["turning_frac"][0] - 60 / 120) < 1e-9  # the turn's 60 frames, not the held ones
+    assert abs(held["facing_back_frac"][0] - (60 + 15) / 120) < 2 / 120
     assert stats["airborne_frac"][0] == 0  # one foot stays down
     joints[0, 100:110] += [0.0, 0.2, 0.0]  # a jump: everything 20 cm up for 10 frames
     stats = motion.dancer_stats(joints, rot, root, FPS)

@@ -9,7 +9,9 @@ the pelvis path, at ``fps``. The definitions (those the project's issues measure
 * **skate**: the horizontal speed of planted foot joints, cm per frame;
 * a **step**: an ankle rising more than 4 cm above its floor (the 2nd percentile of the lower
   ankle) after at least 3 frames within 2 cm of it;
-* **yaw**: the heading of the root rotation's z axis, unwrapped; its range per dancer;
+* **yaw**: the heading of the root rotation's z axis, unwrapped; its range per dancer; the share of
+  frames **turning** (the heading changing faster than 10 degrees/s) and the share **facing back**
+  (more than 135 degrees from +z, the front the formations face), which tell held turns from a wobble;
 * **knee flexion**: 180 degrees less the hip-knee-ankle angle (0 is a straight leg);
 * **airborne**: the lowest foot joint more than 5 cm above its 2nd percentile; **float**: more
   than 5 cm above the world floor (y = 0); **below**: more than 2 cm under it; the **longest
@@ -33,6 +35,10 @@ FEET = list(skeleton.FOOT_JOINTS)
 ANKLES = [skeleton.JOINT_INDEX["l_ankle"], skeleton.JOINT_INDEX["r_ankle"]]
 KNEES = ((skeleton.JOINT_INDEX["l_hip"], skeleton.JOINT_INDEX["l_knee"], skeleton.JOINT_INDEX["l_ankle"]),
          (skeleton.JOINT_INDEX["r_hip"], skeleton.JOINT_INDEX["r_knee"], skeleton.JOINT_INDEX["r_ankle"]))
+#: A frame is turning when the heading changes faster than this (degrees/s) ...
+TURNING_DEG_S = 10.0
+#: ... and faces back when it is more than this many degrees from +z.
+FACING_BACK_DEG = 135.0
 
 
 def planted(joints: np.ndarray) -> np.ndarray:
@@ -114,6 +120,8 @@ def dancer_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarra
     ankles = ankles - np.percentile(ankles.min(-1), 2, axis=1)[:, None, None]
     steps = np.array([sum(count_steps(ankles[i, :, s]) for s in range(2)) for i in range(n)], dtype=np.float64)
     yaw = heading(np.asarray(root_rot, dtype=np.float64))
+    turn_rate = np.degrees(np.abs(np.gradient(yaw, axis=1))) * fps if t > 1 else np.zeros((n, t))
+    off_front = np.degrees(np.abs(np.angle(np.exp(1j * yaw))))
     smooth = _smoothed_root(np.asarray(root_trans, dtype=np.float64), fps)
     k = max(int(round(fps)), 1)
     speed = (np.linalg.norm(smooth[:, k:] - smooth[:, :-k], axis=-1).max(1) if smooth.shape[1] > k
@@ -127,6 +135,8 @@ def dancer_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarra
         "lowest_foot_m": feet[..., 1].min((1, 2)),
         "steps_per_min": steps / seconds * 60.0,
         "yaw_range_deg": np.degrees(yaw.max(1) - yaw.min(1)),
+        "turning_frac": (turn_rate > TURNING_DEG_S).mean(1),
+        "facing_back_frac": (off_front > FACING_BACK_DEG).mean(1),
         "knee95_deg": np.percentile(knee_flexion(joints), 95, axis=1),
         "max_1s_speed": speed,
         "from_place_m": (np.linalg.norm(smooth - smooth[:, :1], axis=-1).max(1) if smooth.shape[1] else np.zeros(n)),
@@ -155,7 +165,8 @@ def clip_stats(joints: np.ndarray, root_rot: np.ndarray, root_trans: np.ndarray,
     """A group's figures as one clip: each per-dancer figure's median over dancers (means for the
     frame shares and skate, as frames pool), the fastest dancer's 1-s speed and the centroid drift."""
     per = dancer_stats(joints, root_rot, root_trans, fps)
-    pooled = {"skate_cm", "contact_frac", "float_frac", "below_frac", "airborne_frac", "local_speed"}
+    pooled = {"skate_cm", "contact_frac", "float_frac", "below_frac", "airborne_frac", "local_speed", "turning_frac",
+              "facing_back_frac"}
     out = {k: float(np.nanmean(v) if k in pooled else np.median(v)) for k, v in per.items()
            if k not in ("max_1s_speed", "lowest_foot_m")}
     out["lowest_foot_m"] = float(per["lowest_foot_m"].min())
