@@ -38,8 +38,9 @@ from troupe.synth import music_synth
 from troupe.synth.dataset import SynthConfig, split_file, write_dataset
 
 ASC_MUSIC = Path("/usr/share/games/asc/music")
-COLUMNS = ("local_speed", "knee95_deg", "yaw_range_deg", "turning_frac", "facing_back_frac", "steps_per_min", "skate_cm", "airborne_frac",
-           "float_frac", "below_frac", "lowest_foot_m", "longest_flight_s", "max_1s_speed", "from_place_m", "centroid_drift_m")
+COLUMNS = ("local_speed", "knee95_deg", "yaw_range_deg", "turning_frac", "facing_back_frac", "steps_per_min",
+           "skate_cm", "airborne_frac", "float_frac", "below_frac", "lowest_foot_m", "longest_flight_s", "max_1s_speed",
+           "from_place_m", "centroid_drift_m")
 #: Figures the issues hold as a share of the data's, and the share they ask for.
 TARGETS = {"local_speed": 0.8, "knee95_deg": 0.8, "yaw_range_deg": 0.5, "steps_per_min": 0.7}
 
