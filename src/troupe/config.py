@@ -38,11 +38,6 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
-    * ``turn_plan``: turns are planned, not left to the decoder's mean (:mod:`troupe.model.turns`). The
-      decoder also reads the heading its window starts at and the net turn of each half of the window; the
-      prior predicts each half's net turn as a categorical over 45-degree bins; generation draws one turn
-      per half-window of the track and hands each window the heading its dancer was left at. The decoder's
-      projection starts at zero, so a model fine-tuned with it begins as the model it came from.
     """
 
     width: int = 512
@@ -64,7 +59,6 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
-    turn_plan: bool = False
 
 
 @dataclass(frozen=True)
@@ -79,8 +73,6 @@ class LossConfig:
     (per-joint kinetic statistics matched over each window; 0 leaves the term out) and
     ``global_energy`` (the same for the global predictor's root speeds);
     ``energy_relative`` makes ``energy``'s error a log ratio, so slow joints count as much as fast ones.
-    ``turn_plan`` weighs the cross-entropy of the prior's turn bins against the data's (a model with
-    ``ModelConfig.turn_plan`` only).
     ``global_from_recon`` (0..1, not a weight) is the fraction of dancers, drawn per window, whose global
     motion predictor reads the decoder's reconstruction instead of the true local motion, scored
     with the reconstruction's bounce added to its height as generation adds the decoder's
@@ -106,7 +98,6 @@ class LossConfig:
     global_energy: float = 0.0
     energy_relative: bool = False
     global_from_recon: float = 0.0
-    turn_plan: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -183,10 +174,10 @@ def _plain(value: Any) -> Any:
 #: other value names a model or a training this troupe no longer builds, and is refused.
 REMOVED: dict[str, dict[str, Any]] = {
     "model": {"global_music": False, "prior_modes": 0, "prior_bank": 0, "mode_group": False, "mode_scale": 1.0,
-              "canonical_heading": False, "global_anchor": False, "start_heading": False},
+              "canonical_heading": False, "global_anchor": False, "start_heading": False, "turn_plan": False},
     "loss": {"free_bits": 0.0, "prior_energy": 0.0, "prior_energy_local": False, "prior_energy_sway": False,
              "prior_energy_relative": False, "prior_pose_range": 0.0, "energy_grounded": 0.0, "prior_modes": 0.0,
-             "global_from_prior": 0.0},
+             "global_from_prior": 0.0, "turn_plan": 1.0, "plan_follow": 0.0},
 }
 
 

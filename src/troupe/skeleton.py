@@ -122,13 +122,6 @@ def sixd_to_matrix(d6: torch.Tensor) -> torch.Tensor:
     return torch.stack((b1, b2, b3), dim=-2)
 
 
-def sixd_heading(d6: torch.Tensor) -> torch.Tensor:
-    """Heading (...,) radians of 6D rotations (..., 6): the yaw of the rotated z axis, atan2(x, z), as
-    :func:`troupe.metrics.motion.heading` measures it (wrapped to (-pi, pi]; any scale of the 6 numbers)."""
-    mat = sixd_to_matrix(d6)
-    return torch.atan2(mat[..., 0, 2], mat[..., 2, 2])
-
-
 def axis_angle_to_6d(aa: torch.Tensor) -> torch.Tensor:
     """Axis-angle (..., 3) -> 6D (..., 6)."""
     return matrix_to_6d(axis_angle_to_matrix(aa))

@@ -11,9 +11,7 @@ How one track of any length becomes one continuous dance:
    window is chosen so every phase channel continues the previous window's periodic
    curve at the middle of their overlap (the closed-form curve extended in time).
 3. Dancers are decoded in batches of bounded size. Overlapping windows are cross-faded
-   (linear weights summing to one); 6D rotations are blended and re-orthonormalised. A model
-   with ``turn_plan`` draws one net turn per half-window for the group from the prior's turn
-   bins and decodes each window from the heading the windows before left the dancer at.
+   (linear weights summing to one); 6D rotations are blended and re-orthonormalised.
 4. Global motion, window by window: the k-nearest-neighbour graph of the dancers'
    positions at the window start is coloured so no two neighbours share a colour; one
    batched pass per colour predicts root velocity and height, each dancer conditioned on
@@ -55,7 +53,6 @@ from troupe.generate.keyframes import (
 from troupe.generate.precision import resolve_precision
 from troupe.generate.separation import resolve_collisions, separate_bodies
 from troupe.generate.windows import blend_weights, colour_graph, window_starts
-from troupe.model import turns
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
@@ -332,16 +329,13 @@ class DanceGenerator:
         rot_slice, contact_slice = model.layout.slices["rot6d"], model.layout.slices["contacts"]
         root_slice = model.layout.slices["root_trans"]
         prev: tuple[PhaseParams, int] | None = None
-        # turn_plan: one net turn (radians) per dancer and half-window of the track, drawn when a window first
-        # covers it (NaN: not yet drawn)
-        segment_turns = torch.full((n, frames // (w // 2) + 2), float("nan"))
         log.info("generating %d dancer%s x %.1f s in %d windows", n, "s" * (n != 1), total / self.cfg.fps, len(starts))
         bar = tqdm(total=len(starts), desc="generating", unit="window", disable=not progress)
         for wi, s in enumerate(starts):
             # the prior runs once per window in fp32: a frequency in bf16 (3 significant digits) would
             # drift the periodic curve by a large fraction of a cycle over a window
             tick = time.perf_counter()
-            prior, kv, turn_logits = model.window_prior(music[None, s:s + w])
+            prior, kv = model.prior_for(music[None, s:s + w])
             model_s += time.perf_counter() - tick
             prior = prior.index(0)  # (d,)
             if latents is not None:  # given phase parameters (encode) instead of prior samples
@@ -355,9 +349,6 @@ class DanceGenerator:
             # positions at the window start are final (all earlier windows are blended in)
             start_xz = root_xz[:, s]
             colours = colour_graph(start_xz, self.cfg.neighbours)
-            plan = None
-            if turn_logits is not None:  # the heading the windows before left each dancer at, and its turns
-                plan = self._turn_plan(turn_logits[0], segment_turns, s, rot6d, wi, g, temperature)
             win_xz = np.zeros((n, w, 2), np.float32)
             t_idx = torch.arange(w)
             for c in range(int(colours.max()) + 1):
@@ -367,8 +358,7 @@ class DanceGenerator:
                     zc = z.index(torch.from_numpy(chunk)).index((None,))  # (1, c, d)
                     tick = time.perf_counter()
                     with self._precision(bf16):
-                        local = model.decoder(model.curve(zc, w), kv,
-                                              None if plan is None else plan[chunk][None]).float()  # (1, c, w, D)
+                        local = model.decoder(model.curve(zc, w), kv).float()  # normalised (1, c, w, D)
                     nb, nb_ok = self._neighbours(start_xz, chunk, earlier, win_xz)
                     with self._precision(bf16):
                         v, h = model.global_motion(local, phase_features(zc, t_idx), nb[None], nb_ok[None])
@@ -420,31 +410,6 @@ class DanceGenerator:
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
         self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
         return poses, root.astype(np.float32), contacts[:, :total]
-
-    def _turn_plan(self, logits: torch.Tensor, segment_turns: torch.Tensor, start: int, rot6d: np.ndarray,
-                   wi: int, g: torch.Generator, temperature: float) -> torch.Tensor:
-        """The decoder's plan (n, PLAN_DIM) for the window at frame ``start`` (``ModelConfig.turn_plan``).
-
-        Each half-window segment the window covers is drawn once, from the prior's logits (2, bins) of the
-        window half it falls in: one draw for the group, which each dancer keeps with probability
-        :data:`~troupe.model.turns.TURN_UNISON` (the data's groups mostly turn together), else a draw of its
-        own; temperature 0 takes the likeliest bin for everyone. ``segment_turns`` (n, segments) is filled in
-        place. The start heading is the one the blended windows before left each dancer at on frame ``start``
-        (where this window's weight is nearly 0); the first window starts facing +z, as the data's clips do.
-        """
-        n, hop = segment_turns.shape[0], self.cfg.window // 2
-        for j, half in turns.segments_of(start, self.cfg.window, hop):
-            if torch.isnan(segment_turns[0, j]):
-                if temperature > 0:
-                    p = torch.softmax(logits[half].float(), -1)
-                    group, own = (torch.multinomial(p, k, replacement=True, generator=g) for k in (1, n))
-                    pick = torch.where(torch.rand(n, generator=g) < turns.TURN_UNISON, group, own)
-                else:
-                    pick = logits[half].argmax(-1).expand(n)
-                segment_turns[:, j] = turns.bin_turns(pick)
-        heading = (skeleton.sixd_heading(torch.from_numpy(np.asarray(rot6d[:, start, :6], np.float32)))
-                   if wi > 0 else torch.zeros(n))
-        return turns.plan_features(heading, turns.window_turns(segment_turns, start, hop))
 
     def _neighbours(self, start_xz, chunk, earlier, win_xz):
         """Trajectories (c, k, w, 2) of each dancer's k nearest earlier-coloured neighbours, relative

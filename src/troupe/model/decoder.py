@@ -1,7 +1,6 @@
 """Decoder p(motion | z, music): Transformer decoder blocks with the periodic curve as query and the
 music as keys/values, a skip connection of the phase curve into every block, non-autoregressive
-(a whole window in one pass), and a linear head to the frame vector. With ``ModelConfig.turn_plan``
-every frame's token also reads the window's turn plan (:func:`troupe.model.turns.plan_features`).
+(a whole window in one pass), and a linear head to the frame vector.
 
 The music keys/values of every block are computed once per track (:meth:`Decoder.music_kv`)
 and shared by all dancers by broadcasting.
@@ -15,7 +14,6 @@ from torch import nn
 
 from troupe.config import ModelConfig
 from troupe.model.layers import DecoderBlock, fp32_layer, sinusoidal_positions
-from troupe.model.turns import PLAN_DIM, plan_features
 
 KV = tuple[torch.Tensor, torch.Tensor]
 
@@ -29,29 +27,15 @@ class Decoder(nn.Module):
         self.blocks = nn.ModuleList(DecoderBlock(cfg.width, cfg.heads, cfg.ff, cfg.dropout) for _ in range(cfg.blocks))
         self.norm = nn.LayerNorm(cfg.width)
         self.head = nn.Linear(cfg.width, cfg.motion_dim)
-        self.plan_in = None
-        if cfg.turn_plan:  # zero at first: a fine-tuning with it starts as the model it came from
-            self.plan_in = nn.Linear(PLAN_DIM, cfg.width)
-            nn.init.zeros_(self.plan_in.weight)
-            nn.init.zeros_(self.plan_in.bias)
 
     def music_kv(self, music: torch.Tensor) -> list[KV]:
         """Embedded music (b, t, c) -> per block keys/values (b, h, t, e), shared by every dancer."""
         return [block.cross_attn.project_kv(music) for block in self.blocks]
 
-    def forward(self, curve: torch.Tensor, music_kv: list[KV], plan: torch.Tensor | None = None) -> torch.Tensor:
-        """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim).
-
-        ``plan`` (b, m, PLAN_DIM): :func:`~troupe.model.turns.plan_features`, read when the model has
-        ``turn_plan``; None: facing +z with no turn.
-        """
+    def forward(self, curve: torch.Tensor, music_kv: list[KV]) -> torch.Tensor:
+        """Periodic curve (b, m, t, d), or (b, m, t, 2d) with its quadrature -> normalised motion (b, m, t, motion_dim)."""
         # the curve's projections and the head run in fp32 under autocast (see fp32_layer)
         h = fp32_layer(self.curve_in, curve)
-        if self.plan_in is not None:
-            if plan is None:
-                zeros = torch.zeros(curve.shape[:-2], device=curve.device)
-                plan = plan_features(zeros, torch.zeros(*curve.shape[:-2], 2, device=curve.device))
-            h = h + fp32_layer(self.plan_in, plan.float()).unsqueeze(-2)
         h = h + sinusoidal_positions(h.shape[-2], h.shape[-1], h.device, h.dtype)
         for block, skip, kv in zip(self.blocks, self.skips, music_kv):
             h = block(h + fp32_layer(skip, curve), kv)

@@ -16,8 +16,6 @@ P the 2D phase features. L_global = L_trans + L_vel for the global motion predic
 ``global_energy`` (off by default) is the predictor's counterpart of ``energy``: L1 between its
 and the data's RMS horizontal root speed and RMS vertical root speed over the window (m/s), so
 that a direction it cannot predict does not make it travel less.
-``turn_plan`` (a model with ``ModelConfig.turn_plan`` only) is the cross-entropy of the prior's turn
-bins for each window half against the bin of every real dancer's net turn over it.
 Padded dancer slots (mask False) never contribute.
 Legend: ``b`` tracks, ``m`` dancers, ``t`` frames, ``d`` phase channels.
 """
@@ -34,7 +32,6 @@ from troupe.metrics.kinetic import HORIZONTAL, UP
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features
-from troupe.model.turns import turn_bins
 
 #: smooth-L1 transition (metres) for the FK joint terms; errors above 5 cm are penalised linearly.
 FK_BETA = 0.05
@@ -157,18 +154,12 @@ def pdvae_loss(model: PDVAE, out: PDVAEOutput, mask: torch.Tensor, cfg: LossConf
                               _rms(h_vel.square()) - _rms(h_true.square())), dim=-1)
         terms["global_energy"] = _masked_mean(speeds.abs(), mask)
 
-    if out.turn_logits is not None:  # the prior's turn bins against the data's, every real dancer's halves
-        logits = out.turn_logits[:, None].expand(*out.turns.shape, -1)  # (b, m, 2, bins)
-        ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), turn_bins(out.turns).reshape(-1),
-                             reduction="none")
-        terms["turn_plan"] = _masked_mean(ce.reshape(out.turns.shape), mask)
-
     anneal = min(1.0, (step + 1) / cfg.kl_warmup_steps) if cfg.kl_warmup_steps > 0 else 1.0
     weights = {"rot": cfg.rot, "root": cfg.root, "positions": cfg.positions, "velocities": cfg.velocities,
                "contacts": cfg.contacts, "fk_joints": cfg.fk_joints, "fk_velocity": cfg.fk_velocity,
                "kl": cfg.kl * anneal, "csc": cfg.csc, "prior_fb": cfg.prior_fb,
                "global_trans": cfg.global_trans, "global_vel": cfg.global_vel, "energy": cfg.energy,
-               "global_energy": cfg.global_energy, "turn_plan": cfg.turn_plan}
+               "global_energy": cfg.global_energy}
     total = sum(weights[k] * v for k, v in terms.items())
     terms["rec"] = sum(terms[k] * weights[k] for k in ("rot", "root", "positions", "velocities", "contacts",
                                                         "fk_joints", "fk_velocity"))

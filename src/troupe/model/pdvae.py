@@ -25,7 +25,6 @@ from troupe.model.global_motion import GlobalMotionPredictor, root_bounce, train
 from troupe.model.layers import MusicEmbedding
 from troupe.model.phase import PhaseParams, periodic_curve, phase_features
 from troupe.model.prior import Prior
-from troupe.model.turns import half_turns, plan_features, unwrapped_heading
 from troupe.motion import MotionLayout, Normalizer
 from troupe.music.audio import FEATURE_SLICES
 
@@ -35,8 +34,7 @@ class PDVAEOutput:
     """``recon`` and ``target``: normalised canonical motion (b, m, t, motion_dim); phase params (b, m, d)
     for ``posterior`` and ``z``, (b, d) for ``prior``; the global predictor's ``root_velocity``
     (b, m, t, 2) m/s and ``root_height`` (b, m, t) m, and the true ``root_path`` relative to each
-    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t). With ``ModelConfig.turn_plan``: the prior's
-    ``turn_logits`` (b, 2, bins) and the data's half-turns ``turns`` (b, m, 2) radians; None without."""
+    dancer's start (b, m, t, 2) with ``root_y`` (b, m, t)."""
 
     recon: torch.Tensor
     target: torch.Tensor
@@ -47,8 +45,6 @@ class PDVAEOutput:
     root_height: torch.Tensor
     root_path: torch.Tensor
     root_y: torch.Tensor
-    turn_logits: torch.Tensor | None = None
-    turns: torch.Tensor | None = None
 
 
 def canonicalize(motion: torch.Tensor, layout: MotionLayout) -> torch.Tensor:
@@ -136,17 +132,10 @@ class PDVAE(nn.Module):
         target = self.motion_norm.normalize(canonicalize(motion, self.layout))
         emb = self.embed_music(music)
         posterior = self.encoder(target, emb)
-        features = self.prior.features(emb)
-        prior = self.prior.phase_of(features)
+        prior = self.prior(emb)
         z = posterior.sample(generator) if self.training else posterior.sample(generator, scale=0.0)
         music_kv = self.decoder.music_kv(emb)
-        turn_logits = turns = plan = None
-        if self.cfg.turn_plan:  # the data's plan (teacher forcing), and the prior's guess at its turns
-            heading = self.heading(motion)
-            turns = half_turns(heading)
-            plan = plan_features(heading[..., 0], turns)
-            turn_logits = self.prior.turn_logits(features)
-        recon = self.decoder(self.curve(z, t), music_kv, plan)
+        recon = self.decoder(self.curve(z, t), music_kv)
         # global motion from the true local motion (teacher forcing; or, with global_from_recon,
         # the decoder's) and the true paths of the neighbours a dancer would see at generation time
         root_slice = self.layout.slices["root_trans"]
@@ -165,13 +154,7 @@ class PDVAE(nn.Module):
         height = height + bounce
         return PDVAEOutput(recon=recon, target=target, posterior=posterior, prior=prior, z=z,
                            root_velocity=velocity, root_height=height,
-                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1],
-                           turn_logits=turn_logits, turns=turns)
-
-    def heading(self, motion: torch.Tensor) -> torch.Tensor:
-        """The root's unwrapped heading (b, m, t) radians of raw motion windows (b, m, t, motion_dim)."""
-        rot = self.layout.slices["rot6d"]
-        return unwrapped_heading(motion[..., rot.start:rot.start + 6])
+                           root_path=root_xz - root_xz[..., :1, :], root_y=root[..., 1])
 
     def _decoded_bounce(self, decoded: torch.Tensor) -> torch.Tensor:
         """The bounce (b, m, t) m generation adds to the predictor's height: :func:`root_bounce` of a
@@ -182,26 +165,14 @@ class PDVAE(nn.Module):
     @torch.no_grad()
     def prior_for(self, music: torch.Tensor) -> tuple[PhaseParams, list]:
         """The per-track work: p(z | music) (b, d) and the decoder's music keys/values. Raw music (b, t, f)."""
-        prior, kv, _ = self.window_prior(music)
-        return prior, kv
-
-    @torch.no_grad()
-    def window_prior(self, music: torch.Tensor) -> tuple[PhaseParams, list, torch.Tensor | None]:
-        """:meth:`prior_for` and, with ``ModelConfig.turn_plan``, the prior's turn logits (b, 2, bins)
-        (None without)."""
         emb = self.embed_music(music)
-        features = self.prior.features(emb)
-        logits = self.prior.turn_logits(features) if self.cfg.turn_plan else None
-        return self.prior.phase_of(features), self.decoder.music_kv(emb), logits
+        return self.prior(emb), self.decoder.music_kv(emb)
 
     @torch.no_grad()
-    def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None,
-               plan: torch.Tensor | None = None) -> torch.Tensor:
-        """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim); ``plan`` (b, m, 4) the
-        windows' :func:`~troupe.model.turns.plan_features` (with ``ModelConfig.turn_plan``; None: facing +z,
-        no turn)."""
+    def decode(self, z: PhaseParams, music_kv: list, frames: int | torch.Tensor | None = None) -> torch.Tensor:
+        """Phase params (b, m, d) -> raw canonical motion (b, m, t, motion_dim)."""
         curve = self.curve(z, self.cfg.window if frames is None else frames)
-        return self.motion_norm.denormalize(self.decoder(curve, music_kv, plan))
+        return self.motion_norm.denormalize(self.decoder(curve, music_kv))
 
     @torch.no_grad()
     def sample(self, music: torch.Tensor, num_dancers: int, generator: torch.Generator | None = None,
