@@ -8,6 +8,8 @@ were never seen), every metric of ``troupe evaluate`` for:
 - ``troupe`` -- the model, dancing to each test track with the test group's dancer count and
   start positions, as ``troupe generate`` runs it; and the same without beat snapping and root
   sway (``--no-beat-snap --no-sway``: the model's own timing and the global predictor's paths);
+- ``troupe, no turn plan`` -- with a checkpoint that has a turn plan (:mod:`troupe.generate.turn_plan`),
+  the model with ``--no-turns``: its decoder's own heading, so the table says what the plan's turns cost or buy;
 - ``troupe, encoder posterior`` -- the model re-dancing each test group from the encoder's
   posterior of that group's own dance (:meth:`DanceGenerator.encode`), everything else as
   generated: a perfect prior's score, so the table says whether the prior or the decoder and
@@ -167,6 +169,9 @@ def method_rows(gen: DanceGenerator, train, test, seeds: list[int], ablation: bo
     rows.append(model)
     rows.append({"method": "troupe, encoder posterior (a perfect prior)",
                  "metrics": compare(set_features(posterior_groups(gen, test), progress=False), ref)})
+    if gen.info.get("turn_plan") is not None:  # what the turn plan changes: the decoder's own heading instead
+        rows.append(seeded_row("troupe, no turn plan (--no-turns)",
+                               lambda s: model_groups(gen, test, seed=s, turns=False, **options), ref, seeds))
     if ablation:
         rows.append(seeded_row("troupe, no beat snap, no sway",
                                lambda s: model_groups(gen, test, seed=s, beat_snap=False, sway=False, **options),

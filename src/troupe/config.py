@@ -38,6 +38,9 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
+    * ``turn_layer``: the model learns bodies without their slow heading (turns and facing changes,
+      :func:`troupe.model.turns.turn_free` of every training clip), and generation turns each dancer along a
+      heading drawn from the training data's phrases (:mod:`troupe.generate.turn_plan`), outside the decoder.
     """
 
     width: int = 512
@@ -59,6 +62,7 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
+    turn_layer: bool = False
 
 
 @dataclass(frozen=True)

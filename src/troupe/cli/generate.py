@@ -95,7 +95,7 @@ def cmd_generate(args: argparse.Namespace) -> None:
                          foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
                          every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
                          sway=not args.no_sway, ground=not args.no_ground, steps=not args.no_steps,
-                         temperature=args.temperature,
+                         turns=not args.no_turns, temperature=args.temperature,
                          unison=args.unison)
     files = write_dance(dance, args.out, Path(args.music), keep_npz=args.keep_npz, overwrite=args.overwrite,
                         progress=not args.quiet)
@@ -197,6 +197,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-steps", action="store_true",
                    help="hold the feet as they are while a dancer travels (default: its feet step along its path "
                         "on the music's beats, so travel is walked, not glided)")
+    p.add_argument("--no-turns", action="store_true",
+                   help="keep the decoder's own heading (default, with a checkpoint that has a turn plan: the "
+                        "dancers turn along headings drawn phrase by phrase from the turns of its training data)")
     p.add_argument("--temperature", type=non_negative_float, default=1.0, metavar="T",
                    help=f"spread of the dancers' sampled styles around the music's mean dance, as a multiple of "
                         f"the model's own (default 1; 0: every dancer the mean dance; above 1, at most "

@@ -41,7 +41,7 @@ from tqdm import tqdm
 from troupe import __version__, skeleton, spill
 from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
-from troupe.generate import beat_snap, footlock
+from troupe.generate import beat_snap, footlock, turn_plan
 from troupe.generate.keyframes import (
     Keyframes,
     check_within,
@@ -56,6 +56,7 @@ from troupe.generate.windows import blend_weights, colour_graph, window_starts
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
+from troupe.model.turns import heading, slow_heading, turn, turn_free
 from troupe.music import audio
 from troupe.outputs.choreography import Choreography, file_sha256
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -109,7 +110,7 @@ class DanceGenerator:
                  every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
                  sway: bool = True, latents: list[PhaseParams] | None = None,
                  temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True,
-                 steps: bool = True) -> Choreography:
+                 steps: bool = True, turns: bool = True) -> Choreography:
         """Generate a dance.
 
         Args:
@@ -151,6 +152,9 @@ class DanceGenerator:
                 any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
                 is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
                 group draws one style (a unison at any temperature).
+            turns: with a checkpoint that has a turn plan (``ModelConfig.turn_layer``), turn the dancers
+                along headings drawn from it phrase by phrase (:mod:`troupe.generate.turn_plan`), in place of
+                the slow heading the decoder gives; off, or without a plan, the decoder's heading.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -198,6 +202,12 @@ class DanceGenerator:
         bf16 = resolve_precision(precision) == "bf16"
         meta["precision"] = "bf16" if bf16 else "fp32"
         meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground), steps=bool(steps and foot_lock))
+        plan = self.info.get("turn_plan") if turns else None
+        meta["turns"] = plan is not None
+        headings = None
+        if plan is not None:  # drawn before the model runs, from its own stream: the same seed, the same turns
+            headings = turn_plan.draw_turns(plan, feats.beat_positions, feats.features[:, turn_plan.ONSET], dancers,
+                                            total, np.random.default_rng([int(seed), turn_plan.SEED_STREAM]))
         if temperature != 1.0:
             meta["temperature"] = float(temperature)
         meta["unison"] = float(unison)
@@ -209,7 +219,7 @@ class DanceGenerator:
             meta["latents"] = "given"
         poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
                                             keyframes, bf16, feats.beat_positions if beat_snap else None, sway, latents,
-                                            float(temperature), float(unison))
+                                            float(temperature), float(unison), headings)
         log.info("forward kinematics%s", " and foot locking" if foot_lock else "")
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
@@ -250,13 +260,16 @@ class DanceGenerator:
 
         Args:
             smpl_poses: (n, t, 72) axis-angle radians; root_trans: (n, t, 3) metres; t >= the
-                model's window.
+                model's window. A model with ``ModelConfig.turn_layer`` encodes them without their slow
+                heading (:func:`troupe.model.turns.turn_free`), as it was trained.
             music: features of at least t frames at the model's frame rate.
         Returns:
             one :class:`PhaseParams` per window of :func:`window_starts` (t, window), fields (n, d),
             spreads -inf (points).
         """
         model, w = self.model, self.cfg.window
+        if self.cfg.turn_layer and np.ndim(smpl_poses) == 3 and np.shape(smpl_poses)[-1] == 3 * skeleton.NUM_JOINTS:
+            smpl_poses = turn_free(smpl_poses, self.cfg.fps)  # what the model learnt: bodies without their turns
         poses = torch.as_tensor(np.asarray(smpl_poses, dtype=np.float32))
         trans = torch.as_tensor(np.asarray(root_trans, dtype=np.float32))
         if poses.ndim != 3 or poses.shape[-1] != 3 * skeleton.NUM_JOINTS or trans.shape != poses.shape[:2] + (3,):
@@ -298,7 +311,7 @@ class DanceGenerator:
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
                bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
                latents: list[PhaseParams] | None = None, temperature: float = 1.0,
-               unison: float = DEFAULT_UNISON):
+               unison: float = DEFAULT_UNISON, headings: np.ndarray | None = None):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -403,6 +416,9 @@ class DanceGenerator:
         for part in _dancer_chunks(n, total):
             d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)
             poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
+            if headings is not None:  # the plan's slow heading in place of the decoder's (its twists stay)
+                own = slow_heading(heading(poses[part]), self.cfg.fps)
+                poses[part] = turn(poses[part], headings[part] - own)
             if keys is not None:
                 poses[part] = follow_facing(poses[part], keys.subset(part), self.cfg.fps)
             spill.release(rot6d, poses)

@@ -40,8 +40,10 @@ def shipped_checkpoint() -> Path:
 
 
 def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start_mixture: dict | None = None,
-                      overwrite: bool = False) -> Path:
-    """Write a slim checkpoint for generation: weights (fp16 if ``half``), config, mixture, version.
+                      overwrite: bool = False, turn_plan: dict | None = None) -> Path:
+    """Write a slim checkpoint for generation: weights (fp16 if ``half``), config, start mixture, turn plan,
+    version. ``start_mixture`` / ``turn_plan`` replace the source's (:func:`troupe.start_positions.fit_start_mixture`,
+    :func:`troupe.generate.turn_plan.fit_turn_plan`), e.g. to give a model trained before turn plans existed one.
 
     Drops optimizer and loop state; :func:`load_checkpoint` reads it like any checkpoint.
     """
@@ -50,6 +52,8 @@ def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start
     info = dict(ckpt["troupe"])
     if start_mixture is not None:
         info["start_mixture"] = start_mixture
+    if turn_plan is not None:
+        info["turn_plan"] = turn_plan
     slim = {"state_dict": state, "troupe": info, "global_step": ckpt.get("global_step", 0)}
     with atomic_path(dst, overwrite=overwrite) as tmp:
         torch.save(slim, tmp)

@@ -1,0 +1,173 @@
+"""Turn plans: where a group turns, drawn phrase by phrase from the turns of the training data.
+
+The other half of ``ModelConfig.turn_layer`` (:mod:`troupe.model.turns`): the model dances bodies without
+their slow heading, and generation turns each dancer along a plan.
+
+Fitting (:func:`fit_turn_plan`, at the end of ``troupe train``): every training group's music is cut into
+phrases of :data:`PHRASE_COUNTS` beats from its first beat; over each phrase, each dancer's slow heading
+is sampled :data:`SAMPLES_PER_COUNT` times a count, relative to its value on the phrase's first beat. A
+phrase where any dancer turns more than :data:`STILL_DEG` is kept whole (every dancer's track: unison,
+mirror, canon and a soloist who does not turn stay as the group danced them); the others are counted. Each
+phrase is filed under two conditions: whether the group faced away from the front when it began (more than
+90 degrees), and the phrase's music energy (its mean onset strength over the track's) in three levels cut
+at the training phrases' terciles.
+
+Drawing (:func:`draw_turns`): the new music's beats are cut into phrases the same way; for each phrase, the
+group is still or takes one kept phrase of its condition, the chance of each being the data's (so a group
+facing away turns back as the data's do, and loud sections turn more often when the data's did). Dancer i
+takes the kept phrase's dancer i mod m, its track warped onto the new phrase's beats, so turns land on the
+counts the data turned on, at the new tempo. Headings carry from phrase to phrase.
+
+Everything is plain tensors and numbers, so a plan travels in a checkpoint (``troupe`` info, key
+``turn_plan``) that ``torch.load(weights_only=True)`` reads.
+Legend: ``n`` dancers, ``t`` frames, ``m`` dancers of a kept phrase, ``k`` samples per phrase.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+import torch
+
+from troupe.model.turns import heading, slow_heading
+from troupe.music.audio import FEATURE_SLICES
+
+#: Beats per phrase: the 8-count phrases dances are taught and built in.
+PHRASE_COUNTS = 8
+#: Samples of a phrase's track per count (k = PHRASE_COUNTS * SAMPLES_PER_COUNT + 1 samples, both ends).
+SAMPLES_PER_COUNT = 4
+#: A phrase in which no dancer's slow heading moves further than this (degrees) from where it began is still.
+STILL_DEG = 10.0
+#: Energy levels of a phrase (quiet, middle, loud).
+LEVELS = 3
+#: The plan format's version, stored with it.
+VERSION = 1
+#: The music feature column a phrase's energy is read from.
+ONSET = FEATURE_SLICES["onset_envelope"].start
+#: Generation draws a plan from ``numpy.random.default_rng([seed, SEED_STREAM])``: a stream of its own, so a
+#: dance's turns do not change its latent draws.
+SEED_STREAM = 7
+
+
+def phrase_bounds(beats: np.ndarray) -> list[np.ndarray]:
+    """Beat positions (b,) frames, increasing -> one array per phrase: its PHRASE_COUNTS + 1 beat positions
+    (the next phrase's first beat closes it). A last phrase that the beats do not close is extended at the
+    median beat period, so it may reach past the music's end."""
+    beats = np.asarray(beats, np.float64)
+    if len(beats) < 2:
+        return []
+    period = float(np.median(np.diff(beats)))
+    out = []
+    for first in range(0, len(beats) - 1, PHRASE_COUNTS):
+        counts = beats[first:first + PHRASE_COUNTS + 1]
+        if len(counts) < PHRASE_COUNTS + 1:
+            counts = np.concatenate((counts, counts[-1] + period * np.arange(1, PHRASE_COUNTS + 2 - len(counts))))
+        out.append(counts)
+    return out
+
+
+def sample_times(counts: np.ndarray) -> np.ndarray:
+    """A phrase's PHRASE_COUNTS + 1 beat positions -> the k frame positions of its samples (linear between beats)."""
+    u = np.arange(PHRASE_COUNTS * SAMPLES_PER_COUNT + 1) / SAMPLES_PER_COUNT
+    return np.interp(u, np.arange(PHRASE_COUNTS + 1), counts)
+
+
+def _energy(onset: np.ndarray, lo: float, hi: float, mean: float) -> float:
+    a, b = int(max(0, np.floor(lo))), int(min(len(onset), np.ceil(hi)))
+    return float(onset[a:b].mean() / mean) if b > a and mean > 0 else 1.0
+
+
+def _facing_back(yaw: np.ndarray) -> bool:
+    """Whether a group whose dancers face ``yaw`` (m,) radians faces away from the front (their mean heading
+    more than 90 degrees from +z)."""
+    return bool(np.cos(np.arctan2(np.sin(yaw).mean(), np.cos(yaw).mean())) < 0)
+
+
+def fit_turn_plan(sequences: Iterable, fps: int) -> dict:
+    """The turn plan of training group sequences (:class:`troupe.data.gdance.GroupSequence`, with their turns).
+
+    Returns a dict of tensors and numbers (see the module docstring): ``tracks`` (rows, k) float16 radians,
+    the kept phrases' first rows ``starts`` (phrases + 1,) int64, their ``back`` and ``level`` (phrases,)
+    int64, ``still`` (2, LEVELS) int64 counts of still phrases, ``level_edges`` (2,) float64."""
+    kept, stills = [], []
+    for seq in sequences:
+        beats = seq.music.beat_positions
+        onset = seq.music.features[:, ONSET].astype(np.float64)
+        slow = slow_heading(heading(seq.smpl_poses), fps)  # (m, t)
+        t = slow.shape[1]
+        for counts in phrase_bounds(beats):
+            if counts[-1] > t - 1:
+                break  # only phrases the dance covers whole
+            times = sample_times(counts)
+            track = np.stack([np.interp(times, np.arange(t), s) for s in slow])
+            track -= track[:, :1]
+            back = _facing_back(slow[:, int(round(counts[0]))])
+            energy = _energy(onset, counts[0], counts[-1], onset.mean())
+            moved = np.degrees(np.abs(track).max()) > STILL_DEG
+            (kept if moved else stills).append((track if moved else None, back, energy))
+    energies = np.array([e for _, _, e in kept + stills]) if kept or stills else np.ones(1)
+    edges = np.quantile(energies, [1 / 3, 2 / 3])
+
+    def level(e: float) -> int:
+        return int(np.searchsorted(edges, e))
+
+    still = np.zeros((2, LEVELS), np.int64)
+    for _, back, e in stills:
+        still[int(back), level(e)] += 1
+    rows = [tr for tr, _, _ in kept]
+    starts = np.concatenate(([0], np.cumsum([len(r) for r in rows]))).astype(np.int64)
+    k = PHRASE_COUNTS * SAMPLES_PER_COUNT + 1
+    return {"version": VERSION, "phrase_counts": PHRASE_COUNTS, "samples_per_count": SAMPLES_PER_COUNT,
+            "tracks": torch.from_numpy(np.concatenate(rows) if rows else np.zeros((0, k))).half(),
+            "starts": torch.from_numpy(starts),
+            "back": torch.tensor([int(b) for _, b, _ in kept], dtype=torch.int64),
+            "level": torch.tensor([level(e) for _, _, e in kept], dtype=torch.int64),
+            "still": torch.from_numpy(still), "level_edges": torch.from_numpy(edges.astype(np.float64))}
+
+
+def check_plan(plan: dict) -> None:
+    """Raise ValueError unless ``plan`` is a turn plan this troupe can draw from."""
+    if not isinstance(plan, dict) or plan.get("version") != VERSION or plan.get("phrase_counts") != PHRASE_COUNTS \
+            or plan.get("samples_per_count") != SAMPLES_PER_COUNT:
+        raise ValueError("the checkpoint's turn plan is of another format; refit it (troupe.generate.turn_plan)")
+
+
+def draw_turns(plan: dict, beats: np.ndarray, onset: np.ndarray, dancers: int, frames: int,
+               rng: np.random.Generator) -> np.ndarray:
+    """A slow heading for each dancer (dancers, frames) radians, starting at 0 (facing +z), drawn from ``plan``
+    for music with beat positions ``beats`` (b,) frames and onset strength ``onset`` (>= frames,) per frame."""
+    check_plan(plan)
+    tracks = plan["tracks"].float().numpy().astype(np.float64)
+    starts, backs, levels = plan["starts"].numpy(), plan["back"].numpy(), plan["level"].numpy()
+    still, edges = plan["still"].numpy(), plan["level_edges"].numpy()
+    onset = np.asarray(onset, np.float64)[:frames]
+    out = np.zeros((dancers, frames))
+    now = np.zeros(dancers)  # each dancer's heading at the current phrase's start
+    done = 0  # frames of ``out`` already written
+    for counts in phrase_bounds(beats):
+        if counts[0] >= frames:
+            break
+        lo = int(np.ceil(counts[0]))
+        out[:, done:lo] = now[:, None]  # hold until the phrase begins
+        back = _facing_back(now)
+        lev = int(np.searchsorted(edges, _energy(onset, counts[0], counts[-1], onset.mean())))
+        pool = np.flatnonzero((backs == int(back)) & (levels == lev))
+        n_still = still[int(back), lev]
+        if len(pool) + n_still == 0:  # a condition the data never met: any phrase of the same facing
+            pool, n_still = np.flatnonzero(backs == int(back)), still[int(back)].sum()
+        hi = int(min(frames, np.floor(counts[-1]) + 1))
+        if len(pool) and rng.random() >= n_still / (len(pool) + n_still):
+            e = int(pool[rng.integers(len(pool))])
+            rows = tracks[starts[e]:starts[e + 1]]
+            times = sample_times(counts)
+            f = np.arange(lo, hi)
+            for i in range(dancers):
+                out[i, lo:hi] = now[i] + np.interp(f, times, rows[i % len(rows)])
+            end = np.array([rows[i % len(rows)][-1] for i in range(dancers)])
+            now = now + end
+        else:
+            out[:, lo:hi] = now[:, None]
+        done = hi
+    out[:, done:] = now[:, None]
+    return out
