@@ -3,7 +3,8 @@
 On a held-out synthetic set (``--groups`` groups of ``troupe data synth --seed --heldout-seed``,
 built in a temporary folder), every group is re-danced by the model from the encoder's posterior
 of its own dance (:meth:`troupe.generate.generator.DanceGenerator.encode`, everything else as ``troupe
-generate`` runs it), so the re-dance stays frame by frame on the data's move labels. For every
+generate`` runs it but the turn plan: the decoder's own heading, ``--no-turns``, since the plan's drawn turns do
+not follow the data's moves), so the re-dance stays frame by frame on the data's move labels. For every
 move, on the frames the data label with it, the data's and the re-dance's:
 
 - body speed (joints relative to the pelvis, m/s), knee flexion (95th percentile, degrees),
@@ -99,7 +100,7 @@ def main() -> None:
                 ids = np.asarray(load_pickle(root / "motions_smpl" / f"{seq.name}.pkl")["move_ids"])
                 latents = gen.encode(seq.smpl_poses, seq.root_trans, seq.music)
                 dance = gen.generate(seq.music, dancers=seq.num_dancers, start=seq.root_trans[:, 0][:, [0, 2]],
-                                     latents=latents)
+                                     latents=latents, turns=False)
                 t = min(dance.joints.shape[1], ids.shape[1])
                 truth = skeleton.smpl_to_joints(seq.smpl_poses[:, :t], seq.root_trans[:, :t])
                 data_fig.append(frame_figures(truth, seq.smpl_poses[:, :t], seq.fps))

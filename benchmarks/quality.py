@@ -8,7 +8,7 @@ were never seen), every metric of ``troupe evaluate`` for:
 - ``troupe`` -- the model, dancing to each test track with the test group's dancer count and
   start positions, as ``troupe generate`` runs it; and the same without beat snapping and root
   sway (``--no-beat-snap --no-sway``: the model's own timing and the global predictor's paths);
-- ``troupe, no turn plan`` -- with a checkpoint that has a turn plan (:mod:`troupe.generate.turn_plan`),
+- ``troupe, no turn plan`` -- with a checkpoint that has a turn plan (:mod:`troupe.model.turn_plan`),
   the model with ``--no-turns``: its decoder's own heading, so the table says what the plan's turns cost or buy;
 - ``troupe, encoder posterior`` -- the model re-dancing each test group from the encoder's
   posterior of that group's own dance (:meth:`DanceGenerator.encode`), everything else as

@@ -38,9 +38,6 @@ class ModelConfig:
     * ``beat_phase``: the music embedding also reads where each frame lies between the beats of
       the music's beat column (sin and cos of one and two cycles per beat), so beat-locked moves
       need no attention over the beat track to find their timing.
-    * ``turn_layer``: the model learns bodies without their slow heading (turns and facing changes,
-      :func:`troupe.model.turns.turn_free` of every training clip), and generation turns each dancer along a
-      heading drawn from the training data's phrases (:mod:`troupe.generate.turn_plan`), outside the decoder.
     """
 
     width: int = 512
@@ -62,7 +59,6 @@ class ModelConfig:
     fps: int = 30
     quadrature: bool = False
     beat_phase: bool = False
-    turn_layer: bool = False
 
 
 @dataclass(frozen=True)
@@ -178,7 +174,8 @@ def _plain(value: Any) -> Any:
 #: other value names a model or a training this troupe no longer builds, and is refused.
 REMOVED: dict[str, dict[str, Any]] = {
     "model": {"global_music": False, "prior_modes": 0, "prior_bank": 0, "mode_group": False, "mode_scale": 1.0,
-              "canonical_heading": False, "global_anchor": False, "start_heading": False, "turn_plan": False},
+              "canonical_heading": False, "global_anchor": False, "start_heading": False, "turn_plan": False,
+              "turn_layer": False},
     "loss": {"free_bits": 0.0, "prior_energy": 0.0, "prior_energy_local": False, "prior_energy_sway": False,
              "prior_energy_relative": False, "prior_pose_range": 0.0, "energy_grounded": 0.0, "prior_modes": 0.0,
              "global_from_prior": 0.0, "turn_plan": 1.0, "plan_follow": 0.0},

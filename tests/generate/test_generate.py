@@ -294,15 +294,15 @@ def test_loading_the_shipped_model_does_not_import_lightning():
 
 def test_encoded_latents_replace_the_prior(gen, song):
     """generate(latents=encode(...)) decodes the given phase parameters: the noise seed no longer
-    matters, and latents that do not fit the music or the dancer count are refused."""
+    matters (but for the turn plan's draw), and latents that do not fit the music or the dancer count are refused."""
     feats = audio.music_features(song, fps=gen.cfg.fps, duration=5.0)
     dance = gen.generate(feats, dancers=2, seed=3, precision="fp32")
     latents = gen.encode(dance.smpl_poses, dance.root_trans, feats)
     assert len(latents) == len(window_starts(dance.num_frames, gen.cfg.window))
     assert latents[0].amp.shape == (2, gen.cfg.phase_channels)
     start = dance.root_trans[:, 0][:, [0, 2]]
-    a = gen.generate(feats, dancers=2, seed=0, start=start, latents=latents, precision="fp32")
-    b = gen.generate(feats, dancers=2, seed=1, start=start, latents=latents, precision="fp32")
+    a = gen.generate(feats, dancers=2, seed=0, start=start, latents=latents, precision="fp32", turns=False)
+    b = gen.generate(feats, dancers=2, seed=1, start=start, latents=latents, precision="fp32", turns=False)
     np.testing.assert_allclose(a.joints, b.joints, atol=1e-5)
     assert a.meta["latents"] == "given"
     with pytest.raises(TroupeError, match="latents"):
@@ -317,9 +317,10 @@ def test_encoded_latents_replace_the_prior(gen, song):
 
 def test_temperature_scales_the_spread_between_dancers(gen, song):
     """temperature 0 decodes the prior's mean for everyone (the seed then only picks what the
-    formation does not fix), and a higher temperature spreads the dancers' poses further apart."""
+    formation does not fix, and the turn plan's draw), and a higher temperature spreads the dancers' poses
+    further apart."""
     kw = dict(dancers=4, duration=4.0, formation_name="line", precision="fp32", foot_lock=False, beat_snap=False)
-    cold = [gen.generate(song, seed=s, temperature=0.0, **kw) for s in (0, 1)]
+    cold = [gen.generate(song, seed=s, temperature=0.0, turns=False, **kw) for s in (0, 1)]
     np.testing.assert_allclose(cold[0].joints, cold[1].joints, atol=1e-5)
     assert cold[0].meta["temperature"] == 0.0 and "temperature" not in gen.generate(song, **kw).meta
 

@@ -148,17 +148,15 @@ def _model_phase(root: Path, checkpoint: str, split: str):
     from troupe.data import gdance
     from troupe.model.pdvae import canonicalize
     from troupe.model.phase import phase_features
-    from troupe.model.turns import turn_free
     from troupe.train.checkpoint import load_checkpoint
 
     model, cfg, _ = load_checkpoint(checkpoint)
     w = cfg.model.window
     features, labels = [], []
     for seq in gdance.load_split(root, split, min_frames=w, progress=False):
-        poses = turn_free(seq.smpl_poses, cfg.model.fps) if cfg.model.turn_layer else seq.smpl_poses
         per_window = []
         for s in range(0, seq.num_frames - w + 1, w):
-            motion = model.layout.pack(torch.from_numpy(np.ascontiguousarray(poses[:, s:s + w])),
+            motion = model.layout.pack(torch.from_numpy(seq.smpl_poses[:, s:s + w]),
                                        torch.from_numpy(seq.root_trans[:, s:s + w]))[None]
             music = torch.from_numpy(seq.music.features[s:s + w])[None]
             with torch.no_grad():

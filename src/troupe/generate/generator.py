@@ -41,7 +41,7 @@ from tqdm import tqdm
 from troupe import __version__, skeleton, spill
 from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
-from troupe.generate import beat_snap, footlock, turn_plan
+from troupe.generate import beat_snap, footlock
 from troupe.generate.keyframes import (
     Keyframes,
     check_within,
@@ -53,10 +53,10 @@ from troupe.generate.keyframes import (
 from troupe.generate.precision import resolve_precision
 from troupe.generate.separation import resolve_collisions, separate_bodies
 from troupe.generate.windows import blend_weights, colour_graph, window_starts
+from troupe.model import turn_plan
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
-from troupe.model.turns import heading, slow_heading, turn, turn_free
 from troupe.music import audio
 from troupe.outputs.choreography import Choreography, file_sha256
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -143,18 +143,19 @@ class DanceGenerator:
                 compute (defaults in :mod:`troupe.constants`); raise them to go further.
             latents: phase parameters to decode instead of prior samples, one (dancers, d) per
                 window (:meth:`encode` of a dance to this music gives them); ``seed`` then only
-                picks start positions that are not given.
+                picks start positions that are not given, and the turn plan's draw (``turns``).
             temperature: the spread of the prior's samples around its mean, as a multiple of the
                 prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
                 varied dancers). Scales the noise of the amplitudes and phase shifts, the
-                parameters the prior draws.
+                parameters the prior draws (not the turn plan's draw, which ``turns`` governs).
             unison: how much of that noise the dancers share, in [0, 1]: the correlation between
                 any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
                 is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
                 group draws one style (a unison at any temperature).
-            turns: with a checkpoint that has a turn plan (``ModelConfig.turn_layer``), turn the dancers
-                along headings drawn from it phrase by phrase (:mod:`troupe.generate.turn_plan`), in place of
-                the slow heading the decoder gives; off, or without a plan, the decoder's heading.
+            turns: with a checkpoint that has a turn plan (``troupe train`` fits one on the training data), turn
+                the dancers along headings drawn from it phrase by phrase (:mod:`troupe.model.turn_plan`), in
+                place of the slow heading the decoder gives (its faster twists stay); off, or without a plan, the
+                decoder's own heading.
         """
         if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
             raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
@@ -260,16 +261,13 @@ class DanceGenerator:
 
         Args:
             smpl_poses: (n, t, 72) axis-angle radians; root_trans: (n, t, 3) metres; t >= the
-                model's window. A model with ``ModelConfig.turn_layer`` encodes them without their slow
-                heading (:func:`troupe.model.turns.turn_free`), as it was trained.
+                model's window.
             music: features of at least t frames at the model's frame rate.
         Returns:
             one :class:`PhaseParams` per window of :func:`window_starts` (t, window), fields (n, d),
             spreads -inf (points).
         """
         model, w = self.model, self.cfg.window
-        if self.cfg.turn_layer and np.ndim(smpl_poses) == 3 and np.shape(smpl_poses)[-1] == 3 * skeleton.NUM_JOINTS:
-            smpl_poses = turn_free(smpl_poses, self.cfg.fps)  # what the model learnt: bodies without their turns
         poses = torch.as_tensor(np.asarray(smpl_poses, dtype=np.float32))
         trans = torch.as_tensor(np.asarray(root_trans, dtype=np.float32))
         if poses.ndim != 3 or poses.shape[-1] != 3 * skeleton.NUM_JOINTS or trans.shape != poses.shape[:2] + (3,):
@@ -417,8 +415,8 @@ class DanceGenerator:
             d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)
             poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
             if headings is not None:  # the plan's slow heading in place of the decoder's (its twists stay)
-                own = slow_heading(heading(poses[part]), self.cfg.fps)
-                poses[part] = turn(poses[part], headings[part] - own)
+                own = turn_plan.slow_heading(turn_plan.heading(poses[part]), self.cfg.fps)
+                poses[part] = turn_plan.turn(poses[part], headings[part] - own)
             if keys is not None:
                 poses[part] = follow_facing(poses[part], keys.subset(part), self.cfg.fps)
             spill.release(rot6d, poses)

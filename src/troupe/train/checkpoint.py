@@ -43,7 +43,7 @@ def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True, start
                       overwrite: bool = False, turn_plan: dict | None = None) -> Path:
     """Write a slim checkpoint for generation: weights (fp16 if ``half``), config, start mixture, turn plan,
     version. ``start_mixture`` / ``turn_plan`` replace the source's (:func:`troupe.start_positions.fit_start_mixture`,
-    :func:`troupe.generate.turn_plan.fit_turn_plan`), e.g. to give a model trained before turn plans existed one.
+    :func:`troupe.model.turn_plan.fit_turn_plan`), e.g. to give a model trained before turn plans existed one.
 
     Drops optimizer and loop state; :func:`load_checkpoint` reads it like any checkpoint.
     """

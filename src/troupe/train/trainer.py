@@ -9,7 +9,7 @@ A run folder holds::
     RUN_DIR/summary.json            final validation figures and the KL per phase channel
 
 Every checkpoint carries the config, the normalisers (model buffers), the start-position mixture and the
-turn plan fitted on the train split (:mod:`troupe.generate.turn_plan`), and the troupe version, and loads
+turn plan fitted on the train split (:mod:`troupe.model.turn_plan`), and the troupe version, and loads
 with ``torch.load(weights_only=True)``: see :func:`load_checkpoint`.
 """
 
@@ -34,9 +34,9 @@ from troupe.data import gdance
 from troupe.data.windows import GroupWindowDataset, WindowConfig, collate
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
-from troupe.generate.turn_plan import fit_turn_plan
 from troupe.model.losses import LossResult, joint_error_m, pdvae_loss
 from troupe.model.pdvae import PDVAE, PDVAEOutput, canonicalize, check_parts
+from troupe.model.turn_plan import fit_turn_plan
 from troupe.train.checkpoint import _first_and_more, load_checkpoint, read_checkpoint
 from troupe.train.csvlog import AppendingCSVLogger
 
@@ -77,7 +77,7 @@ class PDVAEModule(L.LightningModule):
         self.model = PDVAE(self.cfg.model)
         self.skipped_steps = 0
         self.start_mixture: dict | None = None  # fitted on the training data's start positions
-        self.turn_plan: dict | None = None  # fitted on the training data's turns (troupe.generate.turn_plan)
+        self.turn_plan: dict | None = None  # fitted on the training data's turns (troupe.model.turn_plan)
 
     def training_step(self, batch, batch_idx):
         _, res = batch_loss(self.model, batch, self.cfg.loss, self.global_step)
@@ -138,9 +138,6 @@ class GroupDataModule(L.LightningDataModule):
         train = gdance.load_split(self.root, "train", fps=cfg.model.fps, min_frames=wcfg.length, progress=progress)
         val = gdance.load_split(self.root, cfg.data.val_split, fps=cfg.model.fps, min_frames=wcfg.length,
                                 progress=progress)
-        self.raw_train = train  # as the data are: what the start mixture and the turn plan are fitted on
-        if cfg.model.turn_layer:  # the model learns the bodies; the turns are the turn plan's
-            train, val = turn_free_sequences(train, cfg.model.fps), turn_free_sequences(val, cfg.model.fps)
         self.train_set = GroupWindowDataset(train, wcfg, seed=cfg.seed)
         self.val_set = GroupWindowDataset(val, wcfg, seed=cfg.seed + 1)
 
@@ -284,7 +281,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, *, resume: bool =
     except ValueError as exc:
         raise TroupeError(f"optim.train_only: {exc}") from None
     module.start_mixture = start_mixture_of(dm.train_set.sequences, cfg.seed)
-    module.turn_plan = fit_turn_plan(dm.raw_train, cfg.model.fps)  # where its dancers will turn (generation)
+    module.turn_plan = fit_turn_plan(dm.train_set.sequences, cfg.model.fps)  # where its dancers will turn (generation)
     report = init_from(module.model, init) if init is not None else None
     if report is None and ckpt_path is None:
         fit_normalizers(module.model, dm.train_set, seed=cfg.seed)
@@ -353,15 +350,6 @@ def _summarise(module: PDVAEModule, dm: GroupDataModule, trainer: L.Trainer) -> 
         "phase_channels": int(kl.numel()),
         "skipped_steps": module.skipped_steps,
     }
-
-
-def turn_free_sequences(sequences: list, fps: int) -> list:
-    """Each group sequence with its dancers' slow heading taken out (:func:`troupe.model.turns.turn_free`)."""
-    from dataclasses import replace
-
-    from troupe.model.turns import turn_free
-
-    return [replace(seq, smpl_poses=turn_free(seq.smpl_poses, fps)) for seq in sequences]
 
 
 def start_mixture_of(sequences, seed: int = 0) -> dict:

@@ -1,15 +1,15 @@
-"""The turn layer: turns kept apart from the body (troupe.model.turns) and drawn from the data's phrases
-(troupe.generate.turn_plan)."""
+"""Turn plans (troupe.model.turn_plan): headings apart from the body, drawn from the data's phrases."""
 
 import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import torch
 
 from troupe import skeleton
-from troupe.generate import turn_plan
-from troupe.model.turns import heading, slow_heading, turn, turn_free
+from troupe.model import turn_plan
+from troupe.model.turn_plan import heading, slow_heading, turn
 from troupe.music import audio
 
 FPS = 30
@@ -44,7 +44,7 @@ def test_turning_adds_to_the_heading_about_the_pelvis():
                                atol=1e-4)
 
 
-def test_turn_free_takes_out_turns_and_keeps_twists():
+def test_the_slow_heading_keeps_turns_sharp_and_leaves_twists_out():
     t = 240
     pivot = _step_turn(t, 100, np.pi)  # a half turn in 0.2 s
     twist = np.radians(12.0) * np.sin(2 * np.pi * np.arange(t) / 15)  # a hip twist, two a second
@@ -54,10 +54,10 @@ def test_turn_free_takes_out_turns_and_keeps_twists():
     away = np.abs(np.arange(t) - 103) > 15  # away from the pivot, the twist is not a turn
     away[:8] = away[-8:] = False
     assert np.abs(slow[1] - pivot)[away].max() < np.radians(1.0)
-    free = heading(turn_free(poses, FPS))
+    free = heading(turn(poses, -slow))  # turned back by the slow heading: what is left is the body's own
     assert np.abs(free[0]).max() < 1e-3
-    np.testing.assert_allclose(free[1], (heading(poses) - slow)[1], atol=1e-3)  # the twist is left to the body
-    assert np.ptp(free[1]) > np.radians(18.0)
+    np.testing.assert_allclose(free[1], (heading(poses) - slow)[1], atol=1e-3)
+    assert np.ptp(free[1]) > np.radians(18.0)  # the twist stays with the body
 
 
 def _sequence(yaw: np.ndarray, bpm: float = 120.0, seed: int = 0) -> SimpleNamespace:
@@ -144,24 +144,21 @@ def test_the_same_seed_draws_the_same_turns():
         turn_plan.check_plan(dict(plan, version=0))
 
 
-def test_a_turn_layer_model_learns_turn_free_bodies_and_generates_along_its_plan(small_dataset, tmp_path):
+def test_training_fits_a_plan_and_generation_turns_along_it(small_dataset, tmp_path):
     from troupe.config import preset
     from troupe.generate.generator import DanceGenerator
     from troupe.synth import music_synth
-    from troupe.train.checkpoint import load_checkpoint
-    from troupe.train.trainer import GroupDataModule, train
+    from troupe.train.checkpoint import export_checkpoint, load_checkpoint
+    from troupe.train.trainer import train
 
     tiny = preset("tiny")
-    cfg = tiny.replace(model=dataclasses.replace(tiny.model, window=64, width=32, ff=64, phase_channels=16,
-                                                 turn_layer=True),
+    cfg = tiny.replace(model=dataclasses.replace(tiny.model, window=64, width=32, ff=64, phase_channels=16),
                        optim=dataclasses.replace(tiny.optim, batch_size=4, max_steps=2, val_every=2))
-    dm = GroupDataModule(small_dataset, cfg, progress=False)
-    raw = max(np.ptp(heading(s.smpl_poses), axis=1).max() for s in dm.raw_train)
-    learnt = max(np.ptp(heading(s.smpl_poses), axis=1).max() for s in dm.train_set.sequences)
-    assert raw > np.radians(170.0) and learnt < np.radians(30.0)  # the data turn; what the model sees does not
     ckpt = train(small_dataset, tmp_path / "run", cfg, progress=False).last_checkpoint
     _, _, info = load_checkpoint(ckpt)
-    turn_plan.check_plan(info["troupe"]["turn_plan"])
+    plan = info["troupe"]["turn_plan"]
+    turn_plan.check_plan(plan)
+    assert len(plan["back"]) > 0  # the synthetic groups turn
     gen = DanceGenerator.from_checkpoint(ckpt)
     song = tmp_path / "song.wav"
     music_synth.write_wav(music_synth.synthesize("house", 12.0, seed=5), song)
@@ -169,8 +166,7 @@ def test_a_turn_layer_model_learns_turn_free_bodies_and_generates_along_its_plan
     kw = dict(dancers=3, seed=4, foot_lock=False, beat_snap=False)
     dance = gen.generate(feats, **kw)
     assert dance.meta["turns"] is True
-    want = turn_plan.draw_turns(info["troupe"]["turn_plan"], feats.beat_positions,
-                                feats.features[:, turn_plan.ONSET], 3, dance.num_frames,
+    want = turn_plan.draw_turns(plan, feats.beat_positions, feats.features[:, turn_plan.ONSET], 3, dance.num_frames,
                                 np.random.default_rng([4, turn_plan.SEED_STREAM]))
     got = slow_heading(heading(dance.smpl_poses), FPS)
     assert np.ptp(want) > 0.5  # the plan turns on this track
@@ -179,3 +175,11 @@ def test_a_turn_layer_model_learns_turn_free_bodies_and_generates_along_its_plan
     assert plain.meta["turns"] is False
     np.testing.assert_allclose(plain.root_trans, dance.root_trans, atol=1e-5)  # turns do not move the paths
     assert not np.allclose(np.cos(slow_heading(heading(plain.smpl_poses), FPS) - want), 1.0, atol=0.01)
+    # a checkpoint without a plan (made before plans existed) is given one by exporting it with the plan
+    bare = torch.load(ckpt, weights_only=True)
+    del bare["troupe"]["turn_plan"]
+    torch.save(bare, tmp_path / "bare.ckpt")
+    assert DanceGenerator.from_checkpoint(tmp_path / "bare.ckpt").generate(feats, **kw).meta["turns"] is False
+    export_checkpoint(tmp_path / "bare.ckpt", tmp_path / "planned.ckpt", turn_plan=plan)
+    again = DanceGenerator.from_checkpoint(tmp_path / "planned.ckpt").generate(feats, **kw)
+    np.testing.assert_allclose(np.cos(slow_heading(heading(again.smpl_poses), FPS) - want), 1.0, atol=0.02)

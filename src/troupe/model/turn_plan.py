@@ -1,26 +1,33 @@
 """Turn plans: where a group turns, drawn phrase by phrase from the turns of the training data.
 
-The other half of ``ModelConfig.turn_layer`` (:mod:`troupe.model.turns`): the model dances bodies without
-their slow heading, and generation turns each dancer along a plan.
+A dancer's *heading* is the yaw of its root's z axis, atan2(x, z), unwrapped over time (a full spin is 2 pi, not
+0). Its *slow heading* is that heading's running median over :data:`TURN_MEDIAN_S` seconds: the pivots, spins and
+facing changes, as sharp as they are (a median keeps a step where a mean would spread it over the whole window),
+without the twists of the hips that swing back within the window (those stay with the body they belong to).
 
-Fitting (:func:`fit_turn_plan`, at the end of ``troupe train``): every training group's music is cut into
-phrases of :data:`PHRASE_COUNTS` beats from its first beat; over each phrase, each dancer's slow heading
-is sampled :data:`SAMPLES_PER_COUNT` times a count, relative to its value on the phrase's first beat. A
-phrase where any dancer turns more than :data:`STILL_DEG` is kept whole (every dancer's track: unison,
-mirror, canon and a soloist who does not turn stay as the group danced them); the others are counted. Each
-phrase is filed under two conditions: whether the group faced away from the front when it began (more than
-90 degrees), and the phrase's music energy (its mean onset strength over the track's) in three levels cut
-at the training phrases' terciles.
+Why: a decoder that draws each window from the phase prior cannot place a turn at an uncertain time; it regresses
+it into a slow spin and wobbles (the shipped model turned faster than 10 degrees/s on 74 % of frames, the data on
+19 %, and never faced away from the front). So generation replaces each dancer's slow heading by one drawn from a
+plan, and keeps the decoder's faster twists (:meth:`troupe.generate.generator.DanceGenerator.generate`, ``turns``).
 
-Drawing (:func:`draw_turns`): the new music's beats are cut into phrases the same way; for each phrase, the
-group is still or takes one kept phrase of its condition, the chance of each being the data's (so a group
-facing away turns back as the data's do, and loud sections turn more often when the data's did). Dancer i
-takes the kept phrase's dancer i mod m, its track warped onto the new phrase's beats, so turns land on the
-counts the data turned on, at the new tempo. Headings carry from phrase to phrase.
+Fitting (:func:`fit_turn_plan`, at the end of ``troupe train``, like the start-position mixture): every training
+group's music is cut into phrases of :data:`PHRASE_COUNTS` beats from its first beat; over each phrase, each
+dancer's slow heading is sampled :data:`SAMPLES_PER_COUNT` times a count, relative to its value on the phrase's
+first beat. A phrase where any dancer turns more than :data:`STILL_DEG` is kept whole (every dancer's track:
+unison, mirror, canon and a soloist who does not turn stay as the group danced them); the others are counted.
+Each phrase is filed under two conditions: whether the group faced away from the front when it began (its mean
+heading more than 90 degrees from +z), and the phrase's music energy (its mean onset strength over the track's)
+in :data:`LEVELS` levels cut at the training phrases' terciles.
 
-Everything is plain tensors and numbers, so a plan travels in a checkpoint (``troupe`` info, key
-``turn_plan``) that ``torch.load(weights_only=True)`` reads.
-Legend: ``n`` dancers, ``t`` frames, ``m`` dancers of a kept phrase, ``k`` samples per phrase.
+Drawing (:func:`draw_turns`): the new music's beats are cut into phrases the same way; for each phrase, the group
+is still or takes one kept phrase of its condition, each as often as in the data (so a group facing away turns
+back as the data's groups do, and loud sections turn as often as the data's did). Dancer i takes the kept
+phrase's dancer i mod m, its track warped onto the new phrase's beats, so turns land on the counts the data
+turned on, at the new tempo. Headings carry from phrase to phrase.
+
+A plan is plain tensors and numbers, so it travels in a checkpoint (``troupe`` info, key ``turn_plan``) that
+``torch.load(weights_only=True)`` reads.
+Legend: ``n`` dancers, ``t`` frames, ``m`` dancers of a kept phrase, ``k`` samples per phrase; angles in radians.
 """
 
 from __future__ import annotations
@@ -29,9 +36,16 @@ from collections.abc import Iterable
 
 import numpy as np
 import torch
+from scipy.ndimage import median_filter
 
-from troupe.model.turns import heading, slow_heading
+from troupe import skeleton
 from troupe.music.audio import FEATURE_SLICES
+
+#: The running median's window (seconds) that separates a turn from a twist: a 180-degree pivot within a count
+#: is kept whole, a hip twist that swings back within the window is not. On the train split of ``troupe data
+#: synth --groups 100 --seed 0``, the heading left after it is under 0.01 degrees for most dancers (the 90th
+#: percentile of its range per clip: 3 degrees): the data turn and hold, they hardly twist.
+TURN_MEDIAN_S = 0.5
 
 #: Beats per phrase: the 8-count phrases dances are taught and built in.
 PHRASE_COUNTS = 8
@@ -48,6 +62,34 @@ ONSET = FEATURE_SLICES["onset_envelope"].start
 #: Generation draws a plan from ``numpy.random.default_rng([seed, SEED_STREAM])``: a stream of its own, so a
 #: dance's turns do not change its latent draws.
 SEED_STREAM = 7
+
+
+def heading(smpl_poses: np.ndarray) -> np.ndarray:
+    """SMPL poses (n, t, 72) (or root orientations (n, t, 3)) axis-angle -> unwrapped heading (n, t), float64."""
+    root = np.ascontiguousarray(np.asarray(smpl_poses)[..., :3], np.float32)
+    mat = skeleton.axis_angle_to_matrix(torch.from_numpy(root)).numpy()
+    return np.unwrap(np.arctan2(mat[..., 0, 2], mat[..., 2, 2]).astype(np.float64), axis=-1)
+
+
+def slow_heading(yaw: np.ndarray, fps: int) -> np.ndarray:
+    """Unwrapped heading (..., t) -> its slow part (..., t): the running median over :data:`TURN_MEDIAN_S` (an odd
+    number of frames, at least 3; the ends repeat the first and last frames)."""
+    yaw = np.asarray(yaw, np.float64)
+    size = max(3, int(round(TURN_MEDIAN_S * fps)) | 1)
+    return median_filter(yaw, size=(1,) * (yaw.ndim - 1) + (size,), mode="nearest")
+
+
+def turn(smpl_poses: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Poses (n, t, 72) with every frame's root turned about the vertical by ``yaw`` (n, t) (positive: +z toward
+    +x, as :func:`heading` counts). A new float32 array; the root's translation and every other joint's rotation
+    are untouched, so the body turns about its pelvis."""
+    poses = np.array(smpl_poses, np.float32)
+    spin = np.zeros(poses.shape[:-1] + (3,), np.float32)
+    spin[..., 1] = yaw
+    mat = skeleton.axis_angle_to_matrix(torch.from_numpy(spin)) @ skeleton.axis_angle_to_matrix(
+        torch.from_numpy(np.ascontiguousarray(poses[..., :3])))
+    poses[..., :3] = skeleton.matrix_to_axis_angle(mat).numpy()
+    return poses
 
 
 def phrase_bounds(beats: np.ndarray) -> list[np.ndarray]:
@@ -130,7 +172,7 @@ def check_plan(plan: dict) -> None:
     """Raise ValueError unless ``plan`` is a turn plan this troupe can draw from."""
     if not isinstance(plan, dict) or plan.get("version") != VERSION or plan.get("phrase_counts") != PHRASE_COUNTS \
             or plan.get("samples_per_count") != SAMPLES_PER_COUNT:
-        raise ValueError("the checkpoint's turn plan is of another format; refit it (troupe.generate.turn_plan)")
+        raise ValueError("the checkpoint's turn plan is of another format; refit it (troupe.model.turn_plan)")
 
 
 def draw_turns(plan: dict, beats: np.ndarray, onset: np.ndarray, dancers: int, frames: int,
