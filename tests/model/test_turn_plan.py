@@ -105,7 +105,7 @@ def test_drawn_turns_land_on_the_new_musics_counts_and_carry_on():
     bpm, frames = 90.0, 30 * FPS
     beats = np.arange(0.5, frames / FPS, 60.0 / bpm) * FPS  # a slower track that starts half a second in
     onset = np.ones(frames)
-    h = turn_plan.draw_turns(plan, beats, onset, 3, frames, np.random.default_rng(0))
+    h = turn_plan.draw_turns(plan, beats, onset, 3, frames, np.random.default_rng(0)).headings()
     assert h.shape == (3, frames)
     assert np.all(h[:, : int(beats[0])] == 0.0)  # nothing before the first beat
     period = 60.0 / bpm * FPS
@@ -124,7 +124,7 @@ def test_a_group_facing_away_draws_from_the_phrases_that_began_facing_away():
     assert plan["back"].tolist() == [0, 1, 0]  # the second phrase began facing away
     plan["still"][:] = 0
     beats = np.arange(0.0, 60.0, 0.5) * FPS
-    h = turn_plan.draw_turns(plan, beats, np.ones(1800), 2, 1800, np.random.default_rng(3))
+    h = turn_plan.draw_turns(plan, beats, np.ones(1800), 2, 1800, np.random.default_rng(3)).headings()
     for counts in turn_plan.phrase_bounds(beats)[:-1]:
         start = h[0, int(round(counts[0]))]
         began_back = np.cos(start) < 0
@@ -139,7 +139,12 @@ def test_the_same_seed_draws_the_same_turns():
     beats = np.arange(0.0, 20.0, 0.5) * FPS
     a = turn_plan.draw_turns(plan, beats, np.ones(600), 4, 600, np.random.default_rng(1))
     b = turn_plan.draw_turns(plan, beats, np.ones(600), 4, 600, np.random.default_rng(1))
-    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a.headings(), b.headings())
+    # any dancers' headings, a chunk at a time, are those of the whole draw
+    np.testing.assert_array_equal(a.headings(slice(1, 3)), a.headings()[1:3])
+    np.testing.assert_array_equal(a.headings(np.array([3, 0])), a.headings()[[3, 0]])
+    # music without beats: no phrase, no turn
+    assert not turn_plan.draw_turns(plan, np.zeros(0), np.ones(600), 2, 600, np.random.default_rng(1)).headings().any()
     with pytest.raises(ValueError, match="another format"):
         turn_plan.check_plan(dict(plan, version=0))
 
@@ -167,7 +172,7 @@ def test_training_fits_a_plan_and_generation_turns_along_it(small_dataset, tmp_p
     dance = gen.generate(feats, **kw)
     assert dance.meta["turns"] is True
     want = turn_plan.draw_turns(plan, feats.beat_positions, feats.features[:, turn_plan.ONSET], 3, dance.num_frames,
-                                np.random.default_rng([4, turn_plan.SEED_STREAM]))
+                                np.random.default_rng([4, turn_plan.SEED_STREAM])).headings()
     got = slow_heading(heading(dance.smpl_poses), FPS)
     assert np.ptp(want) > 0.5  # the plan turns on this track
     np.testing.assert_allclose(np.cos(got - want), 1.0, atol=0.01)  # the dance faces where the plan says

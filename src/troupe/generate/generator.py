@@ -309,7 +309,7 @@ class DanceGenerator:
                on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
                bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
                latents: list[PhaseParams] | None = None, temperature: float = 1.0,
-               unison: float = DEFAULT_UNISON, headings: np.ndarray | None = None):
+               unison: float = DEFAULT_UNISON, headings: turn_plan.DrawnTurns | None = None):
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -416,7 +416,7 @@ class DanceGenerator:
             poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
             if headings is not None:  # the plan's slow heading in place of the decoder's (its twists stay)
                 own = turn_plan.slow_heading(turn_plan.heading(poses[part]), self.cfg.fps)
-                poses[part] = turn_plan.turn(poses[part], headings[part] - own)
+                poses[part] = turn_plan.turn(poses[part], headings.headings(part) - own)
             if keys is not None:
                 poses[part] = follow_facing(poses[part], keys.subset(part), self.cfg.fps)
             spill.release(rot6d, poses)

@@ -175,41 +175,66 @@ def check_plan(plan: dict) -> None:
         raise ValueError("the checkpoint's turn plan is of another format; refit it (troupe.model.turn_plan)")
 
 
+class DrawnTurns:
+    """A plan's draw for one dance: which kept phrase (or none) each phrase of the music took. Holds only a number
+    per dancer and phrase, so a dance of any size draws once; :meth:`headings` makes any dancers' per-frame
+    headings, a chunk at a time."""
+
+    def __init__(self, tracks: np.ndarray, phrases: list[tuple[np.ndarray, np.ndarray | None]], starts: np.ndarray,
+                 dancers: int, frames: int):
+        self._tracks, self._phrases, self._starts = tracks, phrases, starts
+        self.dancers, self.frames = dancers, frames
+
+    def headings(self, part: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """Dancers ``part`` (an index or slice into 0 .. dancers - 1) -> their headings (k, frames), radians."""
+        ids = np.arange(self.dancers)[part]
+        out = np.empty((len(ids), self.frames))
+        done = 0  # frames of ``out`` written
+        for (counts, rows), start in zip(self._phrases, self._starts):
+            now = start[ids]
+            lo, hi = int(np.ceil(counts[0])), int(min(self.frames, np.floor(counts[-1]) + 1))
+            out[:, done:lo] = now[:, None]  # hold until the phrase begins
+            if rows is None:  # a still phrase
+                out[:, lo:hi] = now[:, None]
+            else:
+                times, f = sample_times(counts), np.arange(lo, hi)
+                for k, i in enumerate(ids):
+                    out[k, lo:hi] = now[k] + np.interp(f, times, rows[i % len(rows)])
+            done = max(done, hi)
+        end = self._starts[-1][ids] if len(self._starts) else np.zeros(len(ids))
+        out[:, done:] = end[:, None]
+        return out
+
+
 def draw_turns(plan: dict, beats: np.ndarray, onset: np.ndarray, dancers: int, frames: int,
-               rng: np.random.Generator) -> np.ndarray:
-    """A slow heading for each dancer (dancers, frames) radians, starting at 0 (facing +z), drawn from ``plan``
-    for music with beat positions ``beats`` (b,) frames and onset strength ``onset`` (>= frames,) per frame."""
+               rng: np.random.Generator) -> DrawnTurns:
+    """Draw from ``plan`` a slow heading for each of ``dancers`` over ``frames`` frames, starting at 0 (facing +z),
+    for music with beat positions ``beats`` (b,) frames and onset strength ``onset`` (>= frames,) per frame.
+    :meth:`DrawnTurns.headings` gives the headings (dancers, frames) radians."""
     check_plan(plan)
     tracks = plan["tracks"].float().numpy().astype(np.float64)
     starts, backs, levels = plan["starts"].numpy(), plan["back"].numpy(), plan["level"].numpy()
     still, edges = plan["still"].numpy(), plan["level_edges"].numpy()
     onset = np.asarray(onset, np.float64)[:frames]
-    out = np.zeros((dancers, frames))
     now = np.zeros(dancers)  # each dancer's heading at the current phrase's start
-    done = 0  # frames of ``out`` already written
+    phrases, begins = [], []
     for counts in phrase_bounds(beats):
         if counts[0] >= frames:
             break
-        lo = int(np.ceil(counts[0]))
-        out[:, done:lo] = now[:, None]  # hold until the phrase begins
         back = _facing_back(now)
         lev = int(np.searchsorted(edges, _energy(onset, counts[0], counts[-1], onset.mean())))
         pool = np.flatnonzero((backs == int(back)) & (levels == lev))
         n_still = still[int(back), lev]
         if len(pool) + n_still == 0:  # a condition the data never met: any phrase of the same facing
             pool, n_still = np.flatnonzero(backs == int(back)), still[int(back)].sum()
-        hi = int(min(frames, np.floor(counts[-1]) + 1))
+        rows = None
         if len(pool) and rng.random() >= n_still / (len(pool) + n_still):
             e = int(pool[rng.integers(len(pool))])
             rows = tracks[starts[e]:starts[e + 1]]
-            times = sample_times(counts)
-            f = np.arange(lo, hi)
-            for i in range(dancers):
-                out[i, lo:hi] = now[i] + np.interp(f, times, rows[i % len(rows)])
-            end = np.array([rows[i % len(rows)][-1] for i in range(dancers)])
-            now = now + end
-        else:
-            out[:, lo:hi] = now[:, None]
-        done = hi
-    out[:, done:] = now[:, None]
-    return out
+        phrases.append((counts, rows))
+        begins.append(now)
+        if rows is not None:
+            now = now + rows[np.arange(dancers) % len(rows), -1]
+    # the heading each dancer ends at comes last, for the frames after the last phrase
+    return DrawnTurns(tracks, phrases, np.array(begins + [now]) if phrases else np.zeros((0, dancers)), dancers,
+                      frames)
