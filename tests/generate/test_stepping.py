@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from troupe import skeleton
 from troupe.generate.footlock import foot_lock
@@ -37,6 +38,38 @@ def test_travel_is_found_where_the_path_moves_and_only_there():
     still = np.zeros((150, 2))
     still[:, 0] = 0.05 * np.sin(np.arange(150) / 3)  # swaying in place
     assert travel_segments(still, FPS) == []
+
+
+def test_a_dancer_turning_on_the_spot_steps_round_instead_of_twisting_on_held_feet():
+    """A half turn in 0.7 s in place, both feet "in contact" all along: held, the feet would stay where the turn
+    found them and skate once the leash lets go; stepped, they are planted around the dancer at its new heading."""
+    t = 150
+    poses, root = walking_body(t=t, distance=0.0)
+    yaw = np.pi * np.clip((np.arange(t) - 60) / 21, 0, 1)  # a half turn from frame 60 to 81
+    spin = np.zeros((1, t, 3), np.float32)
+    spin[..., 1] = yaw
+    poses[..., :3] = skeleton.matrix_to_axis_angle(skeleton.axis_angle_to_matrix(torch.from_numpy(spin))).numpy()
+    still = np.zeros((t, 2))
+    assert travel_segments(still, FPS) == []  # no travel
+    segments = travel_segments(still, FPS, heading=yaw)
+    assert len(segments) == 1 and segments[0][0] <= 60 and segments[0][1] >= 81  # but a turn
+    contact = np.ones((1, t, 2), bool)
+    beats = np.arange(0, t, 15.0)
+    held_p, held_r = foot_lock(poses, root, contact, steps=False)
+    step_p, step_r = foot_lock(poses, root, contact, steps=True, fps=FPS, beats=beats)
+    held, stepped = skeleton.smpl_to_joints(held_p, held_r), skeleton.smpl_to_joints(step_p, step_r)
+    turn = slice(50, 100)
+    lifts, skate = {}, {}
+    for name, joints in (("held", held), ("stepped", stepped)):
+        ankles = joints[0, :, [7, 8], 1].T - joints[0, :, [7, 8], 1].min()
+        lifts[name] = sum(motion.count_steps(ankles[turn, leg]) for leg in range(2))
+        down = ankles[turn][1:] < 0.01  # an ankle on the floor
+        slide = np.linalg.norm(np.diff(joints[0, turn][:, [7, 8]][..., [0, 2]], axis=0), axis=-1) * 100
+        skate[name] = slide[down].mean()
+    assert lifts["held"] == 0 and lifts["stepped"] >= 2, lifts  # the feet step round
+    assert skate["stepped"] < 0.25 * skate["held"], skate  # and a planted ankle stays (nearly) put
+    # after the turn the feet are on either side of the turned body: left on its left (now -x), right on its right
+    assert stepped[0, -1, 7, 0] < stepped[0, -1, 0, 0] < stepped[0, -1, 8, 0]
 
 
 def test_footfalls_land_on_the_beats_and_halve_for_long_steps():

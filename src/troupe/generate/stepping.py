@@ -1,7 +1,8 @@
 """Travel by stepping: footfalls placed along a travelling dancer's path.
 
 Where a dancer's pelvis travels (its 1-s smoothed floor speed above :data:`TRAVEL_SPEED`: a walk
-to a keyframe, a formation change, the global motion predictor's own travel), foot locking does
+to a keyframe, a formation change, the global motion predictor's own travel) or it turns (faster than
+:data:`TURN_SPEED_DEG`: a pivot or a spin of the turn plan, :mod:`troupe.model.turn_plan`), foot locking does
 not hold the generated feet: they slide with the body, since a hold is on a short leash
 (:mod:`troupe.generate.footlock`), and travel reads as gliding. Instead the feet are placed, as the
 synthetic data's walks place them (:mod:`troupe.synth.performer`):
@@ -28,6 +29,10 @@ from scipy.ndimage import binary_closing, uniform_filter1d
 #: A dancer travels where its 1-s smoothed floor speed is above this (m/s). The synthetic data's
 #: dancing in place peaks at 0.2 (sways and side steps over a second), its walks at 0.5-1.3.
 TRAVEL_SPEED = 0.3
+#: A dancer also steps where it turns faster than this (degrees/s, over 1 s): its feet are planted around it at
+#: the heading it has turned to, as the data's pivots and spins step round, instead of being held where the turn
+#: left them. The synthetic data's turning moves turn at 68-164 degrees/s on average (pivot half, paddle turn).
+TURN_SPEED_DEG = 60.0
 #: Shortest travel (s) that is stepped; gaps shorter than :data:`MERGE_GAP_S` between two are closed.
 MIN_TRAVEL_S = 0.5
 MERGE_GAP_S = 0.5
@@ -54,12 +59,22 @@ def smoothed_speed(root_xz: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(np.gradient(smooth, axis=0), axis=-1) * fps
 
 
-def travel_segments(root_xz: np.ndarray, fps: float, speed: np.ndarray | None = None) -> list[tuple[int, int]]:
-    """Frame ranges [a, b) where a floor path (t, 2) m travels (module docstring); ``speed``: its
+def turn_rate(heading: np.ndarray, fps: float) -> np.ndarray:
+    """Turning speed (t,) radians/s of an unwrapped heading (t,) radians, smoothed over 1 s."""
+    smooth = uniform_filter1d(np.asarray(heading, np.float64), size=max(1, int(round(fps))), mode="nearest")
+    return np.abs(np.gradient(smooth)) * fps if len(smooth) > 1 else np.zeros(len(smooth))
+
+
+def travel_segments(root_xz: np.ndarray, fps: float, speed: np.ndarray | None = None,
+                    heading: np.ndarray | None = None) -> list[tuple[int, int]]:
+    """Frame ranges [a, b) where a floor path (t, 2) m travels, or where its dancer turns (``heading`` (t,)
+    radians, unwrapped, faster than :data:`TURN_SPEED_DEG` over 1 s; module docstring); ``speed``: its
     :func:`smoothed_speed`, if already known."""
     if len(root_xz) < 3:
         return []
     moving = (smoothed_speed(root_xz, fps) if speed is None else speed) > TRAVEL_SPEED
+    if heading is not None:
+        moving |= turn_rate(heading, fps) > np.radians(TURN_SPEED_DEG)
     gap = int(round(MERGE_GAP_S * fps))
     if gap > 0:
         moving = binary_closing(np.concatenate(([False] * gap, moving, [False] * gap)),
@@ -137,7 +152,7 @@ def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle
     heading = np.unwrap(_heading(root_rot))
     frames = np.arange(t, dtype=np.float64)
     speed = smoothed_speed(xz, fps)
-    for a, b in travel_segments(xz, fps, speed):
+    for a, b in travel_segments(xz, fps, speed, heading):
         falls = footfalls(a, b, beats, float(speed[a:b].max()), fps)
         if len(falls) < 3:
             continue
