@@ -42,7 +42,8 @@ def test_travel_is_found_where_the_path_moves_and_only_there():
 
 def test_a_dancer_turning_on_the_spot_steps_round_instead_of_twisting_on_held_feet():
     """A half turn in 0.7 s in place, both feet "in contact" all along: held, the feet would stay where the turn
-    found them and skate once the leash lets go; stepped, they are planted around the dancer at its new heading."""
+    found them and skate once the leash lets go; stepped (``turn_steps``, which generation sets for the turn plan's
+    turns), they are planted around the dancer at its new heading."""
     t = 150
     poses, root = walking_body(t=t, distance=0.0)
     yaw = np.pi * np.clip((np.arange(t) - 60) / 21, 0, 1)  # a half turn from frame 60 to 81
@@ -55,8 +56,8 @@ def test_a_dancer_turning_on_the_spot_steps_round_instead_of_twisting_on_held_fe
     assert len(segments) == 1 and segments[0][0] <= 60 and segments[0][1] >= 81  # but a turn
     contact = np.ones((1, t, 2), bool)
     beats = np.arange(0, t, 15.0)
-    held_p, held_r = foot_lock(poses, root, contact, steps=False)
-    step_p, step_r = foot_lock(poses, root, contact, steps=True, fps=FPS, beats=beats)
+    held_p, held_r = foot_lock(poses, root, contact, steps=True, fps=FPS, beats=beats)  # travel only: held
+    step_p, step_r = foot_lock(poses, root, contact, steps=True, fps=FPS, beats=beats, turn_steps=True)
     held, stepped = skeleton.smpl_to_joints(held_p, held_r), skeleton.smpl_to_joints(step_p, step_r)
     turn = slice(50, 100)
     lifts, skate = {}, {}

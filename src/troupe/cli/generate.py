@@ -195,8 +195,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="leave the root height as generated (default: the pelvis stands on the feet in contact, "
                         "the lowest foot joint of a planted leg on the floor; jumps keep their arc)")
     p.add_argument("--no-steps", action="store_true",
-                   help="hold the feet as they are while a dancer travels (default: its feet step along its path "
-                        "on the music's beats, so travel is walked, not glided)")
+                   help="hold the feet as they are while a dancer travels or turns (default: its feet step along its "
+                        "path and round its turns on the music's beats, so travel is walked, not glided)")
     p.add_argument("--no-turns", action="store_true",
                    help="keep the decoder's own heading (default, with a checkpoint that has a turn plan: the "
                         "dancers turn along headings drawn phrase by phrase from the turns of its training data)")

@@ -241,7 +241,7 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
               ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None,
-              floor: bool = False, release: float | None = None):
+              floor: bool = False, release: float | None = None, turn_steps: bool = False):
     """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
@@ -258,7 +258,8 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
             solved up onto it (the foot keeps its orientation).
         steps: wherever a dancer travels, its feet step along the path instead of being held
             (:func:`troupe.generate.stepping.plan_steps`: footfalls on ``beats``, frames as floats, at
-            ``fps``), so travel never reads as gliding.
+            ``fps``), so travel never reads as gliding; with ``turn_steps`` also wherever it turns (its feet
+            planted round it at its new heading, :data:`troupe.generate.stepping.TURN_SPEED_DEG`).
         release: metres; a leg whose ankle is more than this above its floor (after ``ground``) is not
             held, whatever ``contact`` says (:data:`RELEASE_LIFT_M` for contacts found in generated motion;
             None: every contact is held).
@@ -292,7 +293,8 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
     target = ankles + weight[..., None] * leashed(held - ankles, leash)
     if steps:
-        target, weight = _with_steps(target, weight, joints.numpy(), rot[..., 0, :, :].numpy(), root, fps, beats)
+        target, weight = _with_steps(target, weight, joints.numpy(), rot[..., 0, :, :].numpy(), root, fps, beats,
+                                     turn_steps)
     rest = skeleton.REST_OFFSETS
     reach = np.array([np.linalg.norm(rest[k]) + np.linalg.norm(rest[a]) for _, k, a, _ in LEGS])
     drop = _reach_drop(joints[..., [leg[0] for leg in LEGS], :].numpy(), target, weight, reach)
@@ -348,7 +350,8 @@ def _above_floor(target: np.ndarray, weight: np.ndarray, joints: np.ndarray,
 
 
 def _with_steps(target: np.ndarray, weight: np.ndarray, joints: np.ndarray, root_rot: np.ndarray,
-                root: np.ndarray, fps: float, beats: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                root: np.ndarray, fps: float, beats: np.ndarray | None,
+                turns: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The lock's ankle targets (n, t, 2, 3) and weights (n, t, 2) with every travel stepped
     (:func:`troupe.generate.stepping.plan_steps`; ``joints`` (n, t, 24, 3) the dance's); a stepped frame takes
     the step's target."""
@@ -359,7 +362,7 @@ def _with_steps(target: np.ndarray, weight: np.ndarray, joints: np.ndarray, root
     toes = joints[:, :, [leg[3] for leg in LEGS], 1]
     lift = np.maximum(ankles[..., 1] - toes, 0.0)  # (n, t, 2): the ankle over the leg's lowest joint
     for i in range(len(root)):
-        step_t, step_w = stepping.plan_steps(root[i], root_rot[i], ankles[i], lift[i], fps, beats)
+        step_t, step_w = stepping.plan_steps(root[i], root_rot[i], ankles[i], lift[i], fps, beats, turns)
         if not step_w.any():
             continue
         w = step_w[..., None]

@@ -131,8 +131,9 @@ class DanceGenerator:
             ground: stand the pelvis on the feet in contact (:func:`troupe.generate.footlock.ground`: the lowest
                 foot joint of a leg in contact on the floor, flights keeping their arc), before foot
                 locking; off, the root height is the predictor's (plus the bounce with ``sway``).
-            steps: with ``foot_lock``, a travelling dancer's feet step along its path on the music's
-                beats instead of being held (:mod:`troupe.generate.stepping`), so travel is walked, not glided.
+            steps: with ``foot_lock``, a travelling dancer's feet step along its path on the music's beats
+                instead of being held (:mod:`troupe.generate.stepping`), so travel is walked, not glided; and with
+                the turn plan's turns (``turns``), a turning dancer's feet step round.
             keyframes: where each dancer must be at given times (:mod:`troupe.generate.keyframes`); the first
                 keyframe's positions are the start positions.
             precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
@@ -235,7 +236,7 @@ class DanceGenerator:
                 # and the contacts to lock work on the joints foot_lock computes
                 p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
                                              fps=self.cfg.fps, beats=feats.beat_positions, floor=ground,
-                                             release=footlock.RELEASE_LIFT_M)
+                                             release=footlock.RELEASE_LIFT_M, turn_steps=headings is not None)
             else:
                 j = skeleton.smpl_to_joints(p, r)
                 if ground:

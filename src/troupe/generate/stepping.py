@@ -1,8 +1,8 @@
-"""Travel by stepping: footfalls placed along a travelling dancer's path.
+"""Travel by stepping: footfalls placed along a travelling (or turning) dancer's path.
 
 Where a dancer's pelvis travels (its 1-s smoothed floor speed above :data:`TRAVEL_SPEED`: a walk
-to a keyframe, a formation change, the global motion predictor's own travel) or it turns (faster than
-:data:`TURN_SPEED_DEG`: a pivot or a spin of the turn plan, :mod:`troupe.model.turn_plan`), foot locking does
+to a keyframe, a formation change, the global motion predictor's own travel) or, with the turn plan's turns,
+it turns (faster than :data:`TURN_SPEED_DEG`: a pivot or a spin, :mod:`troupe.model.turn_plan`), foot locking does
 not hold the generated feet: they slide with the body, since a hold is on a short leash
 (:mod:`troupe.generate.footlock`), and travel reads as gliding. Instead the feet are placed, as the
 synthetic data's walks place them (:mod:`troupe.synth.performer`):
@@ -131,7 +131,7 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
 
 
 def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle_lift: np.ndarray,
-               fps: float, beats: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               fps: float, beats: np.ndarray | None = None, turns: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Ankle targets and weights that make one dancer step wherever it travels.
 
     Args:
@@ -141,6 +141,9 @@ def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle
             where the toe is above the ankle), fixed by the foot's orientation, which the IK keeps:
             a planted ankle is put that high, so the leg's lowest joint is on the floor.
         beats: the music's beats in frames (float), or None.
+        turns: also step wherever the dancer turns faster than :data:`TURN_SPEED_DEG` (generation asks for it
+            when the turns are a turn plan's, :mod:`troupe.model.turn_plan`; a decoder's own heading wobbles, and
+            stepping on its wobble cost the held-out FID_k 27.0 -> 32.4 and GMR 30.0 -> 35.9).
     Returns:
         targets (t, 2, 3) m and weights (t, 2) in [0, 1]: 1 during a travel, eased in and out
         over :data:`EASE_FRAMES`, 0 elsewhere (where the targets are the generated ankles).
@@ -152,7 +155,7 @@ def plan_steps(root: np.ndarray, root_rot: np.ndarray, ankles: np.ndarray, ankle
     heading = np.unwrap(_heading(root_rot))
     frames = np.arange(t, dtype=np.float64)
     speed = smoothed_speed(xz, fps)
-    for a, b in travel_segments(xz, fps, speed, heading):
+    for a, b in travel_segments(xz, fps, speed, heading if turns else None):
         falls = footfalls(a, b, beats, float(speed[a:b].max()), fps)
         if len(falls) < 3:
             continue
