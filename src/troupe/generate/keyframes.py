@@ -314,9 +314,7 @@ def follow_facing(smpl_poses: np.ndarray, keys: Keyframes, fps: int) -> np.ndarr
     keyframe that gives one; the turn eases between keyframes like the paths."""
     if keys.facing is None:
         return smpl_poses
-    import torch
-
-    from troupe import skeleton
+    from troupe.model.turn_plan import turn
 
     n, t, _ = smpl_poses.shape
     at = keyframe_frames(keys, fps, t)
@@ -328,11 +326,4 @@ def follow_facing(smpl_poses: np.ndarray, keys: Keyframes, fps: int) -> np.ndarr
         fill = delta[:, k - 1] if k else 0.0
         delta[:, k] = np.where(np.isnan(delta[:, k]), fill, delta[:, k])
     delta = np.unwrap(np.radians(delta), axis=1)  # shortest turns between keyframes
-    yaw = _interpolate(delta.T[..., None], at, t)[..., 0]  # (n, t) radians
-    turn = np.zeros((n, t, 3), np.float32)
-    turn[..., 1] = yaw
-    r = skeleton.axis_angle_to_matrix(torch.from_numpy(turn)) @ skeleton.axis_angle_to_matrix(
-        torch.from_numpy(np.ascontiguousarray(smpl_poses[..., :3], np.float32)))
-    out = np.array(smpl_poses, np.float32)
-    out[..., :3] = skeleton.matrix_to_axis_angle(r).numpy()
-    return out
+    return turn(smpl_poses, _interpolate(delta.T[..., None], at, t)[..., 0])  # turned by (n, t) radians

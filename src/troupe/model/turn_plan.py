@@ -39,6 +39,7 @@ import torch
 from scipy.ndimage import median_filter
 
 from troupe import skeleton
+from troupe.metrics import motion
 from troupe.music.audio import FEATURE_SLICES
 
 #: The running median's window (seconds) that separates a turn from a twist: a 180-degree pivot within a count
@@ -65,10 +66,9 @@ SEED_STREAM = 7
 
 
 def heading(smpl_poses: np.ndarray) -> np.ndarray:
-    """SMPL poses (n, t, 72) (or root orientations (n, t, 3)) axis-angle -> unwrapped heading (n, t), float64."""
-    root = np.ascontiguousarray(np.asarray(smpl_poses)[..., :3], np.float32)
-    mat = skeleton.axis_angle_to_matrix(torch.from_numpy(root)).numpy()
-    return np.unwrap(np.arctan2(mat[..., 0, 2], mat[..., 2, 2]).astype(np.float64), axis=-1)
+    """SMPL poses (n, t, 72) (or root orientations (n, t, 3)) axis-angle -> unwrapped heading (n, t), float64
+    (:func:`troupe.metrics.motion.heading`)."""
+    return motion.heading(motion.root_rotations(np.asarray(smpl_poses)))
 
 
 def slow_heading(yaw: np.ndarray, fps: int) -> np.ndarray:
@@ -180,9 +180,9 @@ class DrawnTurns:
     per dancer and phrase, so a dance of any size draws once; :meth:`headings` makes any dancers' per-frame
     headings, a chunk at a time."""
 
-    def __init__(self, tracks: np.ndarray, phrases: list[tuple[np.ndarray, np.ndarray | None]], starts: np.ndarray,
-                 dancers: int, frames: int):
-        self._tracks, self._phrases, self._starts = tracks, phrases, starts
+    def __init__(self, phrases: list[tuple[np.ndarray, np.ndarray | None]], starts: np.ndarray, dancers: int,
+                 frames: int):
+        self._phrases, self._starts = phrases, starts
         self.dancers, self.frames = dancers, frames
 
     def headings(self, part: slice | np.ndarray = slice(None)) -> np.ndarray:
@@ -216,13 +216,14 @@ def draw_turns(plan: dict, beats: np.ndarray, onset: np.ndarray, dancers: int, f
     starts, backs, levels = plan["starts"].numpy(), plan["back"].numpy(), plan["level"].numpy()
     still, edges = plan["still"].numpy(), plan["level_edges"].numpy()
     onset = np.asarray(onset, np.float64)[:frames]
+    mean_onset = onset.mean()
     now = np.zeros(dancers)  # each dancer's heading at the current phrase's start
     phrases, begins = [], []
     for counts in phrase_bounds(beats):
         if counts[0] >= frames:
             break
         back = _facing_back(now)
-        lev = int(np.searchsorted(edges, _energy(onset, counts[0], counts[-1], onset.mean())))
+        lev = int(np.searchsorted(edges, _energy(onset, counts[0], counts[-1], mean_onset)))
         pool = np.flatnonzero((backs == int(back)) & (levels == lev))
         n_still = still[int(back), lev]
         if len(pool) + n_still == 0:  # a condition the data never met: any phrase of the same facing
@@ -236,5 +237,4 @@ def draw_turns(plan: dict, beats: np.ndarray, onset: np.ndarray, dancers: int, f
         if rows is not None:
             now = now + rows[np.arange(dancers) % len(rows), -1]
     # the heading each dancer ends at comes last, for the frames after the last phrase
-    return DrawnTurns(tracks, phrases, np.array(begins + [now]) if phrases else np.zeros((0, dancers)), dancers,
-                      frames)
+    return DrawnTurns(phrases, np.array(begins + [now]) if phrases else np.zeros((0, dancers)), dancers, frames)
