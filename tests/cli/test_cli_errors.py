@@ -6,6 +6,9 @@ import sys
 import pytest
 
 from troupe.cli.main import main
+from troupe.errors import TroupeError
+
+from cli_helpers import assert_one_line_error
 
 HEAVY = ("torch", "lightning", "librosa", "scipy", "matplotlib", "numba", "roma", "imageio_ffmpeg", "uvicorn")
 
@@ -31,6 +34,9 @@ def _usage_error(argv, capsys) -> str:
     (["generate", "X", "--dancers", "2", "--out", "x.npz", "--from", "3"],
      "unrecognized arguments: --from 3 (see 'troupe generate --help')"),
     (["render", "d.npz", "--out", "x.mp4", "--from", "-1"], "argument --from: must be 0 or more"),
+    (["generate", "X", "--dancers", "2", "--out", "x.npz", "--engine", "magic"],
+     "argument --engine: invalid choice: 'magic'"),
+    (["demo", "--engine", "magic"], "argument --engine: invalid choice: 'magic'"),
 ])
 def test_argument_errors_are_one_line_naming_the_subcommands_help(capsys, argv, expect):
     line = _usage_error(argv, capsys)
@@ -105,3 +111,70 @@ def test_the_heartbeat_repeats_a_long_stage_and_stays_quiet_under_a_progress_bar
         beat.stop()
         logger.removeHandler(handler)
         logger.setLevel(old)
+
+
+# ----------------------------------------------------------------------------- --engine and --database
+@pytest.fixture
+def no_model(monkeypatch):
+    """The model never loads; the options the command would pass to it are kept in the list returned."""
+    from troupe.generate.generator import DanceGenerator
+
+    seen = []
+
+    class Stop:
+        def generate(self, music, dancers, options=None, **kw):
+            seen.append(options)
+            raise TroupeError("stopped before the model ran")
+
+    monkeypatch.setattr(DanceGenerator, "from_checkpoint", classmethod(lambda cls, path=None: Stop()))
+    return seen
+
+
+@pytest.fixture
+def wav(tmp_path):
+    import numpy as np
+    import soundfile as sf
+
+    path = tmp_path / "song.wav"
+    sf.write(path, np.zeros(8000, np.float32), 8000)
+    return path
+
+
+def test_database_without_engine_match_is_one_line_before_any_file_is_read(tmp_path, capsys, no_model):
+    code = main(["generate", str(tmp_path / "nothere.wav"), "--dancers", "2", "--out", str(tmp_path / "x.npz"),
+                 "--database", "db.npz"])
+    err = capsys.readouterr().err
+    assert code == 2 and no_model == []
+    assert_one_line_error(err)
+    assert "--database is only for --engine match (the engine is neural)" in err
+
+
+def test_a_missing_database_is_refused_before_the_model_loads(tmp_path, capsys, no_model, wav):
+    code = main(["generate", str(wav), "--dancers", "2", "--out", str(tmp_path / "x.npz"), "--engine", "match",
+                 "--database", str(tmp_path / "none.npz")])
+    err = capsys.readouterr().err
+    assert code == 2 and no_model == []
+    assert_one_line_error(err)
+    assert f"motion database {tmp_path / 'none.npz'} not found" in err
+
+
+def test_generate_passes_its_flags_as_one_options_object(tmp_path, capsys, no_model, wav):
+    db = tmp_path / "db.npz"
+    db.write_bytes(b"")
+    code = main(["generate", str(wav), "--dancers", "2", "--out", str(tmp_path / "x.npz"), "--engine", "match",
+                 "--database", str(db), "--seed", "7", "--no-beat-snap", "--temperature", "0.5", "--quiet"])
+    assert code == 2 and "stopped before the model ran" in capsys.readouterr().err
+    (opts,) = no_model
+    assert (opts.engine, opts.database, opts.seed, opts.beat_snap, opts.temperature, opts.progress) == (
+        "match", str(db), 7, False, 0.5, False)
+    main(["generate", str(wav), "--dancers", "2", "--out", str(tmp_path / "x.npz")])
+    assert no_model[-1].engine == "neural" and no_model[-1].database is None and no_model[-1].beat_snap
+
+
+def test_generate_help_says_what_each_engine_is(capsys):
+    with pytest.raises(SystemExit):
+        main(["generate", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--engine {neural,match}" in out and "neural = the PDVAE decoder" in out
+    assert "match = each dancer's motion taken from a database of real motion clips" in out
+    assert "--database DB.npz" in out

@@ -186,6 +186,8 @@ BAD_REQUESTS = [
     ("temperature too hot", {"builtin": "house", "temperature": "9"}, None, 400, "temperature must be between 0 and 3"),
     ("temperature not a number", {"builtin": "house", "temperature": "warm"}, None, 400, "temperature must be a number"),
     ("unison above one", {"builtin": "house", "unison": "1.5"}, None, 400, "unison must be between 0 and 1"),
+    ("unknown engine", {"builtin": "house", "engine": "magic"}, None, 400,
+     "unknown engine 'magic'; choose from neural, match"),
     ("not an audio extension", {}, {"music": ("evil.sh", b"rm -rf /")}, 400, "upload a wav"),
     ("path in the file name", {}, {"music": ("../../../../tmp/x.exe", b"MZ")}, 400, "upload a wav"),
     ("upload over the limit", {}, {"music": ("big.wav", bytes(3 * 2**20))}, 413,
@@ -230,6 +232,40 @@ def test_a_limit_of_the_server_is_named_by_its_option(tmp_path):
     q.close()
     assert job.error == ("Long Song.wav lasts 6 s, over the limit of 4 s; use part of it with Seconds or raise the "
                          "limit with the server's --max-seconds option")
+
+
+def test_the_engine_reaches_the_generator_and_its_errors_name_the_pages_field(tmp_path):
+    """The form's engine goes into the job's GenerateOptions; an error naming --engine names the page's field."""
+    from troupe.serve.app import ServeSettings
+    from troupe.serve.pipeline import run_job
+
+    seen = []
+
+    class Engine:
+        def generate(self, music, dancers, options=None, **kw):
+            seen.append(options)
+            raise TroupeError(f"--engine {options.engine} has no motion for this song")
+
+    q = JobQueue(lambda job: run_job(job, Engine(), ServeSettings()), tmp_path)
+    jobs = [q.new_job({"dancers": 2, "seed": 4, "duration": None, "music": "music.wav", **engine})
+            for engine in ({"engine": "match"}, {})]
+    for job in jobs:
+        q.submit(job)
+    deadline = time.time() + 10
+    while any(job.finished is None for job in jobs) and time.time() < deadline:
+        time.sleep(0.01)
+    q.close()
+    assert sorted(o.engine for o in seen) == ["match", "neural"] and {o.seed for o in seen} == {4}
+    assert sorted(job.error for job in jobs) == ["Engine match has no motion for this song",
+                                                 "Engine neural has no motion for this song"]
+
+
+def test_the_page_offers_the_engines(server):
+    base, _ = server
+    _, config = request(f"{base}/api/config")
+    assert list(config["engines"]) == ["neural", "match"]
+    _, page = request(f"{base}/")
+    assert b'<select id="engine" name="engine"></select>' in page
 
 
 def test_the_page_has_an_icon(server):
@@ -302,6 +338,7 @@ def test_page_uploads_generates_plays_and_downloads(browser, server, tmp_path, s
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(base + "/")
+    assert page.input_value("#engine") == "neural"  # the default engine is the first offered
     page.set_input_files("#music", str(song))
     page.fill("#dancers", "4")
     page.fill("#duration", "")

@@ -51,6 +51,30 @@ def cmd_data_build(args: argparse.Namespace) -> None:
     print(f"wrote a dataset built from {args.motion} and {args.music} to {out}")
 
 
+def cmd_data_index(args: argparse.Namespace) -> None:
+    import logging
+
+    from troupe.data.gdance import load_split
+    from troupe.errors import TroupeError
+    from troupe.fileio import check_output_path
+    from troupe.generate.motion_db import build_database
+    from troupe.train.checkpoint import load_checkpoint, shipped_checkpoint
+
+    if not args.out.lower().endswith(".npz"):
+        raise TroupeError(f"--out must end in .npz, got {args.out!r}")
+    check_output_path(args.out, overwrite=args.overwrite)
+    ckpt = args.checkpoint or str(shipped_checkpoint())
+    model, _, _ = load_checkpoint(ckpt)
+    logging.getLogger(__name__).info("reading the %s split of %s", args.split, args.dataset)
+    sequences = load_split(args.dataset, args.split, fps=model.cfg.fps, progress=not args.quiet)
+    if args.max_groups:
+        sequences = sequences[:args.max_groups]
+    out = build_database(sequences, model.eval(), args.out, per_group=args.dancers_per_group,
+                         source=f"{args.dataset} ({args.split} split, {len(sequences)} groups)",
+                         checkpoint=ckpt.rsplit("/", 1)[-1], overwrite=args.overwrite, progress=not args.quiet)
+    print(f"wrote {out}: {len(sequences)} groups x up to {args.dancers_per_group} dancers of {args.dataset}")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe data`` and its subcommands."""
     data = sub.add_parser("data", help="make or inspect datasets")
@@ -87,3 +111,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     build.add_argument("--quiet", action="store_true", help="no progress bar")
     build.set_defaults(func=cmd_data_build)
+
+    index = data_sub.add_parser(
+        "index", help="index a dataset's motion into a database for troupe generate --engine match",
+        description="Cut a dataset split's dancers into clips, describe them by the checkpoint's phase "
+                    "features, their music and their poses, and write the database (.npz, read without running "
+                    "anything from it).")
+    index.add_argument("dataset", metavar="DATASET", help="dataset folder in the AIOZ-GDance layout "
+                       "(troupe data synth or troupe data build output)")
+    index.add_argument("--checkpoint", help="model whose encoder describes the clips (default: the shipped "
+                       "model); generate with the same checkpoint")
+    index.add_argument("--out", required=True, metavar="DB.npz", help="database file to write")
+    index.add_argument("--split", default="train", choices=("train", "val", "test"),
+                       help="which split to index (default train)")
+    index.add_argument("--dancers-per-group", type=positive_int, default=1, metavar="K",
+                       help="dancers of each group taken as clips (default 1: a group's dancers often dance alike)")
+    index.add_argument("--max-groups", type=positive_int, help="index only the first G groups of the split")
+    index.add_argument("--overwrite", action="store_true", help="replace an existing database file")
+    index.add_argument("--quiet", action="store_true", help="no progress bar")
+    index.set_defaults(func=cmd_data_index)

@@ -69,34 +69,46 @@ def write_dance(dance, out: str | Path, music: Path | None, *, keep_npz: bool = 
     return written
 
 
+def generate_options(args: argparse.Namespace):
+    """The :class:`~troupe.generate.options.GenerateOptions` of ``troupe generate``'s flags (checked: a bad value
+    or combination raises TroupeError before any file is read)."""
+    from troupe.generate.options import GenerateOptions
+
+    return GenerateOptions(seed=args.seed, duration=args.duration, formation_name=args.formation, batch=args.batch,
+                           progress=not args.quiet, max_dancers=args.max_dancers, max_seconds=args.max_seconds,
+                           foot_lock=not args.no_foot_lock, formations=args.formations, every=args.every,
+                           precision=args.precision, beat_snap=not args.no_beat_snap, sway=not args.no_sway,
+                           ground=not args.no_ground, steps=not args.no_steps, turns=not args.no_turns,
+                           temperature=args.temperature, unison=args.unison, engine=args.engine,
+                           database=args.database)
+
+
 def cmd_generate(args: argparse.Namespace) -> None:
     from troupe.fileio import check_output_path
+    from troupe.generate.options import check_database
     from troupe.start_positions import load_start_file
 
+    opts = generate_options(args)
     for path in output_files(args.out, args.dancers, args.keep_npz):  # fail before the long work, not after
         check_output_path(path, overwrite=args.overwrite)
     from troupe.music.audio import check_audio_path
 
     check_audio_path(args.music)
+    if opts.database is not None:
+        check_database(opts.database)
     start = load_start_file(args.start, args.dancers) if args.start else None
     keys = None
     if args.keyframes:
         from troupe.generate.keyframes import load_keyframes
 
         keys = load_keyframes(args.keyframes, args.dancers)
+    opts = opts.replace(start=start, keyframes=keys)
     t0 = time.perf_counter()
     log.info("loading the model %s", Path(args.checkpoint).name if args.checkpoint else "(the shipped one)")
     from troupe.generate.generator import DanceGenerator
 
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
-    dance = gen.generate(args.music, dancers=args.dancers, seed=args.seed, duration=args.duration,
-                         formation_name=args.formation, start=start, batch=args.batch, progress=not args.quiet,
-                         max_dancers=args.max_dancers, max_seconds=args.max_seconds,
-                         foot_lock=not args.no_foot_lock, keyframes=keys, formations=args.formations,
-                         every=args.every, precision=args.precision, beat_snap=not args.no_beat_snap,
-                         sway=not args.no_sway, ground=not args.no_ground, steps=not args.no_steps,
-                         turns=not args.no_turns, temperature=args.temperature,
-                         unison=args.unison)
+    dance = gen.generate(args.music, dancers=args.dancers, options=opts)
     files = write_dance(dance, args.out, Path(args.music), keep_npz=args.keep_npz, overwrite=args.overwrite,
                         progress=not args.quiet)
     where = " and ".join(map(str, files)) if len(files) < 3 else f"{len(files)} files ({files[0]} ... {files[-1].name})"
@@ -128,7 +140,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
     from troupe.generate.generator import DanceGenerator
 
     dance = DanceGenerator.from_checkpoint(args.checkpoint).generate(song, dancers=args.dancers, seed=args.seed,
-                                                                     progress=not args.quiet)
+                                                                     progress=not args.quiet, engine=args.engine)
     write_dance(dance, video, song, keep_npz=True, overwrite=args.overwrite, progress=not args.quiet,
                 title=f"troupe: {args.dancers} dancers, {track.style}")
     print(f"wrote {video} and {video.with_suffix('.npz')} in {time.perf_counter() - t0:.0f} s")
@@ -159,8 +171,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         MAX_SHIFT_S,
         MAX_TEMPERATURE,
     )
+    from troupe.generate.options import ENGINE_HELP, ENGINES
     from troupe.generate.precision import PRECISIONS
     from troupe.start_positions import FORMATIONS
+
+    engine_help = (f"how each dancer's motion is made: {'; '.join(f'{k} = {v}' for k, v in ENGINE_HELP.items())} "
+                   f"(default {ENGINES[0]})")
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
     p.add_argument("music", metavar="MUSIC", help="audio file (wav, mp3, ogg, flac)")
@@ -187,7 +203,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-foot-lock", action="store_true", help="leave sliding feet as the model made them")
     p.add_argument("--no-beat-snap", action="store_true",
                    help=f"keep the model's timing (default: each dancer is re-timed, by at most {MAX_SHIFT_S:g} s, so that "
-                        "its slowest moments fall on the music's beats)")
+                        "its slowest moments fall on the music's beats; --engine neural only: match's clips keep "
+                        "their own timing, chosen for the beat)")
     p.add_argument("--no-sway", action="store_true",
                    help="root paths and heights from the global motion predictor alone (default: plus the fast "
                         "part of the decoder's own root motion, its steps, weight shifts and bounce)")
@@ -208,6 +225,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"how much of their sampled style the dancers share: the correlation between two "
                         f"dancers' draws (default {DEFAULT_UNISON:g}: independent dancers, the paper's sampling; "
                         f"0.9: as alike as the training groups; 1: the whole group one style)")
+    p.add_argument("--engine", choices=ENGINES, default=ENGINES[0], help=engine_help)
+    p.add_argument("--database", metavar="DB.npz",
+                   help="with --engine match: the motion database to search (default: the shipped one)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto",
                    help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
                         "(default: bf16 where the CPU runs it natively, AVX512-BF16 or AMX)")
@@ -230,6 +250,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--style", default="house", choices=STYLES, help="style of the built-in track (default house)")
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
+    d.add_argument("--engine", choices=ENGINES, default=ENGINES[0], help=engine_help)
     d.add_argument("--overwrite", action="store_true", help="replace the demo's earlier outputs")
     d.add_argument("--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=cmd_demo)

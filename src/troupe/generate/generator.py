@@ -27,6 +27,7 @@ How one track of any length becomes one continuous dance:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 import time
@@ -39,7 +40,6 @@ from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from troupe import __version__, skeleton, spill
-from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generate import beat_snap, footlock
 from troupe.generate.keyframes import (
@@ -50,6 +50,7 @@ from troupe.generate.keyframes import (
     formation_keyframes,
     section_times,
 )
+from troupe.generate.options import GenerateOptions, check_database
 from troupe.generate.precision import resolve_precision
 from troupe.generate.separation import resolve_collisions, separate_bodies
 from troupe.generate.windows import blend_weights, colour_graph, window_starts
@@ -72,6 +73,15 @@ CHUNK_DANCER_FRAMES = 16 * 1800
 def _dancer_chunks(n: int, frames: int) -> list[slice]:
     step = max(1, CHUNK_DANCER_FRAMES // max(frames, 1))
     return [slice(i, min(n, i + step)) for i in range(0, n, step)]
+
+
+def _first_frames(feats: audio.MusicFeatures, frames: int) -> audio.MusicFeatures:
+    """``feats`` cut to its first ``frames`` frames (the features and the beats within them)."""
+    if frames >= feats.num_frames:
+        return feats
+    keep = np.asarray(feats.beat_frames) < frames
+    return dataclasses.replace(feats, features=feats.features[:frames], beat_frames=feats.beat_frames[keep],
+                               beat_times=feats.beat_times[keep], duration_s=min(feats.duration_s, frames / feats.fps))
 
 
 class DanceGenerator:
@@ -101,75 +111,35 @@ class DanceGenerator:
         return cls(model, ckpt.get("troupe", {}), path.name)
 
     # ------------------------------------------------------------------ public API
-    def generate(self, music, dancers: int, seed: int = 0, duration: float | None = None,
-                 formation_name: str | None = None, start: np.ndarray | None = None, batch: int = DECODE_BATCH,
-                 progress: bool = False, max_dancers: int = MAX_DANCERS,
-                 max_seconds: float = MAX_MUSIC_SECONDS,
-                 on_progress: Callable[[float], None] | None = None, foot_lock: bool = True,
-                 keyframes: Keyframes | None = None, formations: list[str] | None = None,
-                 every: float | str = 8.0, precision: str = "auto", beat_snap: bool = True,
-                 sway: bool = True, latents: list[PhaseParams] | None = None,
-                 temperature: float = 1.0, unison: float = DEFAULT_UNISON, ground: bool = True,
-                 steps: bool = True, turns: bool = True) -> Choreography:
+    def generate(self, music, dancers: int, options: GenerateOptions | None = None, *,
+                 on_progress: Callable[[float], None] | None = None, **fields) -> Choreography:
         """Generate a dance.
 
         Args:
             music: an audio file path, or precomputed :class:`troupe.music.audio.MusicFeatures`.
-            dancers: how many (1 .. max_dancers).
-            seed: the same seed gives the same dance.
-            duration: seconds from the start of the music (default: all of it).
-            formation_name / start: a named formation, or start positions (n, 2) in metres;
-                neither: sampled from the checkpoint's start-position mixture (else a grid).
-            batch: dancers decoded at once (bounds memory).
-            on_progress: called with the fraction of windows done (0..1) after each window.
-            foot_lock: hold each foot while it is in contact (:mod:`troupe.generate.footlock`).
-            beat_snap: re-time each dancer so its kinematic beats land on the music's beats
-                (:mod:`troupe.generate.beat_snap`).
-            sway: add the fast part of the decoder's own root path (side steps, weight shifts) to
-                the global motion predictor's travel, and of its root height (bounce) to the
-                predictor's height (:func:`troupe.model.global_motion.root_sway`, ``root_bounce``).
-            ground: stand the pelvis on the feet in contact (:func:`troupe.generate.footlock.ground`: the lowest
-                foot joint of a leg in contact on the floor, flights keeping their arc), before foot
-                locking; off, the root height is the predictor's (plus the bounce with ``sway``).
-            steps: with ``foot_lock``, a travelling dancer's feet step along its path on the music's beats
-                instead of being held (:mod:`troupe.generate.stepping`), so travel is walked, not glided; and with
-                the turn plan's turns (``turns``), a turning dancer's feet step round.
-            keyframes: where each dancer must be at given times (:mod:`troupe.generate.keyframes`); the first
-                keyframe's positions are the start positions.
-            precision: "fp32", "bf16" (the model's matrix products in bfloat16), or "auto": bf16 where
-                the CPU has native bfloat16 (:func:`troupe.generate.precision.resolve_precision`).
-            formations / every: named formations in turn, changing every ``every`` seconds or, with
-                ``every="sections"``, on the music's section changes (builds the keyframes).
-            max_dancers / max_seconds: limits that keep a typo from asking for a week of
-                compute (defaults in :mod:`troupe.constants`); raise them to go further.
-            latents: phase parameters to decode instead of prior samples, one (dancers, d) per
-                window (:meth:`encode` of a dance to this music gives them); ``seed`` then only
-                picks start positions that are not given, and the turn plan's draw (``turns``).
-            temperature: the spread of the prior's samples around its mean, as a multiple of the
-                prior's own (1: as trained; 0: every dancer the prior's mean dance; above 1: more
-                varied dancers). Scales the noise of the amplitudes and phase shifts, the
-                parameters the prior draws (not the turn plan's draw, which ``turns`` governs).
-            unison: how much of that noise the dancers share, in [0, 1]: the correlation between
-                any two dancers' draws (:func:`troupe.model.phase.unison_noise`; each dancer alone
-                is drawn as the prior says). 0: independent draws (the paper's); 1: the whole
-                group draws one style (a unison at any temperature).
-            turns: with a checkpoint that has a turn plan (``troupe train`` fits one on the training data), turn
-                the dancers along headings drawn from it phrase by phrase (:mod:`troupe.model.turn_plan`), in
-                place of the slow heading the decoder gives (its faster twists stay); off, or without a plan, the
-                decoder's own heading.
+            dancers: how many (1 .. ``max_dancers``).
+            options: every other choice (:class:`troupe.generate.options.GenerateOptions`, which says what
+                each field does); None: the defaults.
+            on_progress: called with the fraction of the work done (0..1), after each window.
+            fields: GenerateOptions fields by name (``seed=1, beat_snap=False``), overriding ``options``'s;
+                a name that is no field raises TypeError.
         """
-        if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= max_dancers:
-            raise TroupeError(f"--dancers must be between 1 and {max_dancers} (raise the limit with --max-dancers), "
-                              f"got {dancers}")
-        if duration is not None and not (np.isfinite(duration) and 0 < duration <= max_seconds):
-            raise TroupeError(f"--duration must be between 0 and {max_seconds:g} s (raise the limit with "
-                              f"--max-seconds), got {duration}")
-        if not (isinstance(temperature, (int, float, np.floating)) and np.isfinite(temperature)
-                and 0 <= temperature <= MAX_TEMPERATURE):
-            raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {temperature}")
-        if not (isinstance(unison, (int, float, np.floating)) and 0 <= unison <= 1):
-            raise TroupeError(f"--unison must be between 0 and 1, got {unison}")
-        meta = {"seed": int(seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__}
+        if options is not None and not isinstance(options, GenerateOptions):
+            raise TypeError(f"options must be a GenerateOptions, got {type(options).__name__} "
+                            "(pass the seed and the other options by name: seed=1)")
+        opts = (options if options is not None else GenerateOptions()).replace(**fields)
+        if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= opts.max_dancers:
+            raise TroupeError(f"--dancers must be between 1 and {opts.max_dancers} (raise the limit with "
+                              f"--max-dancers), got {dancers}")
+        duration, max_seconds, neural = opts.duration, opts.max_seconds, opts.engine == "neural"
+        meta = {"seed": int(opts.seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__,
+                "engine": opts.engine}
+        if opts.database is not None:  # engine match (GenerateOptions refuses it otherwise); before the music is read
+            meta["database"] = check_database(opts.database).name
+        elif not neural:
+            from troupe.generate.motion_db import SHIPPED_NAME
+
+            meta["database"] = SHIPPED_NAME
         if isinstance(music, audio.MusicFeatures):
             feats = music
         else:
@@ -187,59 +157,68 @@ class DanceGenerator:
         if total / self.cfg.fps > max_seconds:
             raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
                               f"or raise the limit with --max-seconds")
-        if formations:
-            if every == "sections":
+        keyframes, start, formation_name = opts.keyframes, opts.start, opts.formation_name
+        if opts.formations:
+            if opts.every == "sections":
                 times = section_times(feats.features[:total], self.cfg.fps)
-            elif isinstance(every, (int, float)) and np.isfinite(every) and every > 0:
-                times = list(np.arange(0.0, total / self.cfg.fps, float(every)))
             else:
-                raise TroupeError(f"--every must be a positive number of seconds or 'sections', got {every!r}")
-            keyframes = formation_keyframes(list(formations), dancers, times, total / self.cfg.fps)
+                times = list(np.arange(0.0, total / self.cfg.fps, float(opts.every)))
+            keyframes = formation_keyframes(list(opts.formations), dancers, times, total / self.cfg.fps)
         if keyframes is not None:
             if keyframes.num_dancers != dancers:
                 raise TroupeError(f"the keyframes list {keyframes.num_dancers} dancers but --dancers is {dancers}")
             check_within(keyframes, total / self.cfg.fps)  # before the model runs, not after
             start, formation_name = keyframes.positions[0], None
-        pos0 = self._start_positions(dancers, seed, formation_name, start)
-        bf16 = resolve_precision(precision) == "bf16"
+        pos0 = self._start_positions(dancers, opts.seed, formation_name, start)
+        bf16 = resolve_precision(opts.precision) == "bf16"
+        steps = opts.steps and opts.foot_lock and neural  # stepping follows the neural engine's travel and turns
         meta["precision"] = "bf16" if bf16 else "fp32"
-        meta.update(beat_snap=bool(beat_snap), sway=bool(sway), ground=bool(ground), steps=bool(steps and foot_lock))
-        plan = self.info.get("turn_plan") if turns else None
+        snap = opts.beat_snap and neural  # the match engine's clips keep their own timing, chosen for the beat
+        meta.update(beat_snap=bool(snap), sway=bool(opts.sway), ground=bool(opts.ground), steps=bool(steps))
+        plan = self.info.get("turn_plan") if opts.turns and neural else None
         meta["turns"] = plan is not None
         headings = None
         if plan is not None:  # drawn before the model runs, from its own stream: the same seed, the same turns
             headings = turn_plan.draw_turns(plan, feats.beat_positions, feats.features[:, turn_plan.ONSET], dancers,
-                                            total, np.random.default_rng([int(seed), turn_plan.SEED_STREAM]))
-        if temperature != 1.0:
-            meta["temperature"] = float(temperature)
-        meta["unison"] = float(unison)
-        if latents is not None:
+                                            total, np.random.default_rng([int(opts.seed), turn_plan.SEED_STREAM]))
+        if opts.temperature != 1.0:
+            meta["temperature"] = float(opts.temperature)
+        meta["unison"] = float(opts.unison)
+        if opts.latents is not None:
             want = len(window_starts(max(total, self.cfg.window), self.cfg.window))
-            if len(latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels) for z in latents):
+            if len(opts.latents) != want or any(z.amp.shape != (dancers, self.cfg.phase_channels)
+                                                for z in opts.latents):
                 raise TroupeError(f"latents must be {want} windows of ({dancers}, {self.cfg.phase_channels}) phase "
-                                  f"parameters for this music and duration, got {len(latents)}")
+                                  f"parameters for this music and duration, got {len(opts.latents)}")
             meta["latents"] = "given"
-        poses, root, contacts = self._dance(feats.features[:total], pos0, seed, batch, progress, on_progress,
-                                            keyframes, bf16, feats.beat_positions if beat_snap else None, sway, latents,
-                                            float(temperature), float(unison), headings)
-        log.info("forward kinematics%s", " and foot locking" if foot_lock else "")
+        self.last_timing, started = {"model_s": 0.0}, time.perf_counter()
+        if neural:
+            motion = self._dance(feats.features[:total], pos0, opts, on_progress, bf16)
+        else:
+            motion = self._match_motion(_first_frames(feats, total), pos0, opts, on_progress)
+        poses, root, contacts = self._settle(*motion, feats.beat_positions if snap else None, keyframes,
+                                             headings)
+        self.last_timing["dance_s"] = time.perf_counter() - started
+        log.info("forward kinematics%s", " and foot locking" if opts.foot_lock else "")
         # frame-major on disk: the capsule pass reads it a block of frames (every dancer) at a time
         joints = spill.allocate(poses.shape[:2] + (skeleton.NUM_JOINTS, 3), spill.is_spilled(poses), major_axis=1)
         for part in _dancer_chunks(dancers, total):  # chunks bound the rotation matrices FK and IK hold
             p, r = np.asarray(poses[part]), root[part]
 
-            def found(joints, part=part):  # the model's contacts or the motion's own
+            def found(joints, part=part):  # the model's contacts or the motion's own; the database's as they are
+                if not neural:
+                    return footlock.leg_contacts(np.asarray(contacts[part]))
                 return footlock.detect_contacts(np.asarray(contacts[part]), joints, self.cfg.fps)
 
-            if foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
+            if opts.foot_lock:  # before the capsule pass, so that the solved legs are kept clear of others too
                 # one forward kinematics pass: grounding (the pelvis on the planted feet, as the data stand)
                 # and the contacts to lock work on the joints foot_lock computes
-                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=ground, steps=steps,
-                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=ground,
+                p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=opts.ground, steps=steps,
+                                             fps=self.cfg.fps, beats=feats.beat_positions, floor=opts.ground,
                                              release=footlock.RELEASE_LIFT_M, turn_steps=headings is not None)
             else:
                 j = skeleton.smpl_to_joints(p, r)
-                if ground:
+                if opts.ground:
                     offset = footlock.ground_offset(j, found(j))
                     r = np.array(r, np.float32)
                     r[..., 1] += offset
@@ -306,11 +285,23 @@ class DanceGenerator:
         return torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
 
     @torch.no_grad()
-    def _dance(self, features: np.ndarray, pos0: np.ndarray, seed: int, batch: int, progress: bool,
-               on_progress: Callable[[float], None] | None = None, keys: Keyframes | None = None,
-               bf16: bool = False, beats: np.ndarray | None = None, sway: bool = True,
-               latents: list[PhaseParams] | None = None, temperature: float = 1.0,
-               unison: float = DEFAULT_UNISON, headings: turn_plan.DrawnTurns | None = None):
+    def _dance(self, features: np.ndarray, pos0: np.ndarray, opts: GenerateOptions,
+               on_progress: Callable[[float], None] | None = None, bf16: bool = False):
+        """The neural engine: the windowed decoding of the module docstring's steps 1-4.
+
+        Args:
+            features: music features (T, FEATURE_DIM) of the frames to dance.
+            pos0: start positions (n, 2) m.
+            opts: the options (seed, batch, progress, latents, temperature, unison and sway are read here).
+            on_progress: called with the fraction of windows done (0..1) after each window.
+            bf16: the model's matrix products in bfloat16 (:meth:`_precision`).
+        Returns:
+            ``(rot6d, contacts, height, root_xz)``: 6D rotations (n, >= T, 144) float32, foot contacts
+            (n, >= T, 4), pelvis height (n, >= T) m and floor path (n, T, 2) m (T frames of music shorter
+            than a window give a window's frames but the first T of the path).
+        """
+        seed, batch, progress, latents, sway = opts.seed, opts.batch, opts.progress, opts.latents, opts.sway
+        temperature, unison = float(opts.temperature), float(opts.unison)
         model, w = self.model, self.cfg.window
         n, total = len(pos0), len(features)
         music = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
@@ -320,7 +311,7 @@ class DanceGenerator:
         starts = window_starts(frames, w)
         weights = blend_weights(starts, w)
         g = torch.Generator().manual_seed(int(seed))
-        model_s, started = 0.0, time.perf_counter()
+        model_s = 0.0
         d = self.cfg.phase_channels
         eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
         if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
@@ -400,7 +391,41 @@ class DanceGenerator:
             if on_progress is not None:
                 on_progress((wi + 1) / len(starts))
         bar.close()
-        root_xz = root_xz[:, :total]
+        self.last_timing["model_s"] = model_s
+        return rot6d, contacts, height, root_xz[:, :total]
+
+    def _match_motion(self, feats: audio.MusicFeatures, pos0: np.ndarray, opts: GenerateOptions,
+                      on_progress: Callable[[float], None] | None = None):
+        """The match engine (:func:`troupe.generate.matching.match_motion`, imported when used).
+
+        Args:
+            feats: the music features of the T frames to dance (cut to ``opts.duration``).
+            pos0: start positions (n, 2) m (from ``start``, the keyframes, the formation or the mixture).
+            opts: the options (``database``, ``seed``, ``progress``, ...).
+            on_progress: called with the fraction done (0..1).
+        Returns:
+            ``(rot6d, contacts, height, root_xz)``: 6D rotations (n, T, 144) float32, foot-contact labels
+            (n, T, 4), pelvis height (n, T) m, floor position (n, T, 2) m; :meth:`_settle` then applies
+            beat snap, the keyframes, the collision pass and the joint angles as for the neural engine.
+        """
+        from troupe.generate import matching
+
+        return matching.match_motion(self, feats, pos0, opts, on_progress)
+
+    def _settle(self, rot6d: np.ndarray, contacts: np.ndarray, height: np.ndarray, root_xz: np.ndarray,
+                beats: np.ndarray | None = None, keys: Keyframes | None = None,
+                headings: turn_plan.DrawnTurns | None = None):
+        """Either engine's motion -> joint angles and root, before forward kinematics.
+
+        Beat snap onto ``beats`` (frames; None: none), the paths to the keyframes ``keys``, the collision
+        pass, 6D -> axis-angle with the turn plan's ``headings`` (None: the motion's own) and the keyframes'
+        facing. ``rot6d`` (n, >= T, 144), ``contacts`` (n, >= T, 4), ``height`` (n, >= T) m, ``root_xz``
+        (n, T, 2) m, T its frames; may be changed in place.
+
+        Returns:
+            ``(poses, root, contacts)``: axis-angle (n, T, 72) radians, root (n, T, 3) m float32, (n, T, 4).
+        """
+        n, total = root_xz.shape[:2]
         if beats is not None:
             log.info("beat snap: re-timing each dancer onto the music's beats")
             beat_snap.snap_dance(rot6d, contacts, height, root_xz, beats, total, self.cfg.fps,
@@ -411,7 +436,7 @@ class DanceGenerator:
         log.info("separating paths that collide")
         root_xz = resolve_collisions(root_xz)
         log.info("joint angles")
-        poses = spill.allocate((n, total, skeleton.NUM_JOINTS * 3), spilled)
+        poses = spill.allocate((n, total, skeleton.NUM_JOINTS * 3), spill.is_spilled(rot6d))
         for part in _dancer_chunks(n, total):
             d6 = torch.from_numpy(np.ascontiguousarray(rot6d[part, :total])).reshape(-1, total, skeleton.NUM_JOINTS, 6)
             poses[part] = skeleton.sixd_to_axis_angle(d6).reshape(-1, total, skeleton.NUM_JOINTS * 3).numpy()
@@ -423,7 +448,6 @@ class DanceGenerator:
             spill.release(rot6d, poses)
         del rot6d
         root = np.stack((root_xz[..., 0], height[:, :total], root_xz[..., 1]), axis=-1)
-        self.last_timing = {"model_s": model_s, "dance_s": time.perf_counter() - started}
         return poses, root.astype(np.float32), contacts[:, :total]
 
     def _neighbours(self, start_xz, chunk, earlier, win_xz):

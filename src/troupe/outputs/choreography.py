@@ -31,7 +31,8 @@ from troupe.fileio import atomic_path
 from troupe.spill import write_npz
 
 ARRAY_FIELDS: tuple[str, ...] = ("smpl_poses", "root_trans", "joints")
-META_FIELDS: tuple[str, ...] = ("music", "music_sha256", "seed", "checkpoint", "troupe_version", "precision")
+META_FIELDS: tuple[str, ...] = ("music", "music_sha256", "seed", "checkpoint", "troupe_version", "precision",
+                               "engine", "database")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -86,7 +87,7 @@ class Choreography:
     def save(self, path: str | Path, overwrite: bool = True) -> Path:
         """Write the ``.npz`` file atomically; returns its path."""
         meta = {"music": "", "music_sha256": "", "seed": -1, "checkpoint": "", "troupe_version": __version__,
-                "precision": ""}
+                "precision": "", "engine": "", "database": ""}
         meta.update({k: v for k, v in self.meta.items() if k in META_FIELDS})
         out = Path(path)
         with atomic_path(out, overwrite=overwrite) as tmp:
@@ -96,7 +97,8 @@ class Choreography:
                                "music_sha256": np.str_(meta["music_sha256"]), "seed": np.int64(meta["seed"]),
                                "checkpoint": np.str_(meta["checkpoint"]),
                                "troupe_version": np.str_(meta["troupe_version"]),
-                               "precision": np.str_(meta["precision"])})
+                               "precision": np.str_(meta["precision"]), "engine": np.str_(meta["engine"]),
+                               "database": np.str_(meta["database"])})
         return out
 
     @classmethod

@@ -9,9 +9,9 @@ file names that a shared machine needs.
 Routes:
 
 - ``GET /``: the page (upload, settings, progress, viewer, downloads).
-- ``GET /api/config``: limits, styles and formations the page offers.
+- ``GET /api/config``: limits, styles, formations and engines the page offers.
 - ``POST /api/jobs``: multipart form (``music`` file or ``builtin`` style, ``dancers``,
-  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``temperature``, ``unison``,
+  ``formation``, ``start`` or ``keyframes`` JSON file, ``seed``, ``temperature``, ``unison``, ``engine``,
   ``duration``) -> 202 ``{"id": ...}``; 400 / 413 ``{"error": ...}`` for bad input; 503 when the queue is full.
 - ``GET /api/jobs/{id}``: state, stage, progress, error, file kinds.
 - ``GET /api/jobs/{id}/files/{kind}``: ``mp4``, ``bvh``, ``glb``, ``npz`` (downloads) and
@@ -42,6 +42,7 @@ from starlette.datastructures import UploadFile
 
 from troupe.constants import DEFAULT_UNISON, MAX_TEMPERATURE
 from troupe.errors import TroupeError
+from troupe.generate.options import ENGINE_HELP, ENGINES
 from troupe.serve.jobs import Job, JobQueue, QueueFull
 from troupe.serve.pipeline import server_option
 
@@ -102,6 +103,14 @@ def _form_number(form, name: str, default, lo, hi, kind: type = float, flag: str
         raise BadRequest(f"{name} must be between {lo:g} and {hi:g}{why}, got {raw[:20]}" if kind is float
                          else f"{name} must be between {lo} and {hi}{why}, got {value}")
     return value
+
+
+def _form_choice(form, name: str, choices, what: str) -> str | None:
+    """The form field ``name``, one of ``choices`` (a ``what``, named in the error); None when blank."""
+    value = str(form.get(name) or "").strip()
+    if value and value not in choices:
+        raise BadRequest(f"unknown {what} {value[:20]!r}; choose from {', '.join(choices)}")
+    return value or None
 
 
 def _form_seconds(form, name: str, hi: float) -> float | None:
@@ -175,7 +184,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
     config = {"max_dancers": settings.max_dancers, "max_seconds": settings.max_seconds,
               "default_seconds": settings.default_seconds, "max_upload_mb": settings.max_upload_mb,
               "styles": list(STYLES), "formations": list(FORMATIONS), "audio": list(AUDIO_SUFFIXES),
-              "checkpoint": gen.checkpoint_name}
+              "engines": ENGINE_HELP, "checkpoint": gen.checkpoint_name}
 
     def error(message: str, status: int = 400) -> JSONResponse:
         return JSONResponse({"error": message}, status_code=status)
@@ -205,22 +214,19 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
             return error(f"not a valid form upload ({type(exc).__name__})")
         job = None
         try:
-            builtin = str(form.get("builtin") or "").strip()
+            builtin = _form_choice(form, "builtin", STYLES, "built-in track")
             music = form.get("music")
             has_music = isinstance(music, UploadFile) and bool(music.filename)
-            if builtin and builtin not in STYLES:
-                raise BadRequest(f"unknown built-in track {builtin[:20]!r}; choose from {', '.join(STYLES)}")
             if not builtin and not has_music:
                 raise BadRequest("choose a song to upload or a built-in track")
-            formation = str(form.get("formation") or "").strip() or None
-            if formation is not None and formation not in FORMATIONS:
-                raise BadRequest(f"unknown formation {formation[:20]!r}; choose from {', '.join(FORMATIONS)}")
+            formation = _form_choice(form, "formation", FORMATIONS, "formation")
             params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int, "--max-dancers"),
                       "seed": _form_number(form, "seed", 0, 0, 2**31 - 1, int),
                       "temperature": _form_number(form, "temperature", 1.0, 0.0, MAX_TEMPERATURE),
                       "unison": _form_number(form, "unison", DEFAULT_UNISON, 0.0, 1.0),
+                      "engine": _form_choice(form, "engine", ENGINES, "engine") or ENGINES[0],
                       "duration": _form_seconds(form, "duration", settings.max_seconds),
-                      "formation": formation, "builtin": builtin or None}
+                      "formation": formation, "builtin": builtin}
             job = jobs.new_job(params)
             if not builtin:
                 suffix = Path(str(music.filename or "")).suffix.lower()

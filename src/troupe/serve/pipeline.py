@@ -10,6 +10,7 @@ import numpy as np
 
 from troupe.constants import DEFAULT_UNISON
 from troupe.errors import TroupeError
+from troupe.generate.options import ENGINES, GenerateOptions
 from troupe.serve.jobs import Job
 
 # Shares of the progress bar: generation, then the video, then the exports and the viewer.
@@ -42,14 +43,15 @@ def run_job(job: Job, gen, settings) -> None:
     start = None if p.get("start") is None else np.asarray(p["start"], np.float32)
     keys = load_keyframes(folder / p["keyframes"], p["dancers"]) if p.get("keyframes") else None
     try:
-        dance = gen.generate(music, dancers=p["dancers"], seed=p["seed"], duration=p["duration"],
-                             temperature=p.get("temperature", 1.0), unison=p.get("unison", DEFAULT_UNISON),
-                             formation_name=p.get("formation"), start=start, keyframes=keys,
-                             max_dancers=settings.max_dancers,
-                             max_seconds=settings.max_seconds,
+        opts = GenerateOptions(seed=p["seed"], duration=p["duration"], temperature=p.get("temperature", 1.0),
+                               unison=p.get("unison", DEFAULT_UNISON), formation_name=p.get("formation"),
+                               start=start, keyframes=keys, max_dancers=settings.max_dancers,
+                               max_seconds=settings.max_seconds, engine=p.get("engine", ENGINES[0]))
+        dance = gen.generate(music, dancers=p["dancers"], options=opts,
                              on_progress=lambda f: job.update("generating the dance", 0.03 + (_GENERATE - 0.03) * f))
     except TroupeError as exc:  # name the user's file, not the server's copy; the page's fields, not flags
-        text = str(exc).replace(str(music), job.info.get("song", "the song")).replace("--duration", "Seconds")
+        text = str(exc).replace(str(music), job.info.get("song", "the song"))
+        text = text.replace("--duration", "Seconds").replace("--engine", "Engine")
         for flag in ("--max-seconds", "--max-dancers"):  # limits only the server's owner can raise
             text = text.replace(flag, server_option(flag))
         raise TroupeError(text) from None
