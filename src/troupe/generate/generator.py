@@ -57,7 +57,7 @@ from troupe.generate.windows import blend_weights, colour_graph, window_starts
 from troupe.model import turn_plan
 from troupe.model.global_motion import integrate_home, root_bounce, root_sway
 from troupe.model.pdvae import PDVAE, canonicalize
-from troupe.model.phase import PhaseParams, phase_features, unison_noise, window_shift
+from troupe.model.phase import PhaseParams, dancer_noise, phase_features, window_latents
 from troupe.music import audio
 from troupe.outputs.choreography import Choreography, file_sha256
 from troupe.start_positions import check_spacing, formation, sample_start_positions
@@ -310,14 +310,8 @@ class DanceGenerator:
         frames = max(total, w)
         starts = window_starts(frames, w)
         weights = blend_weights(starts, w)
-        g = torch.Generator().manual_seed(int(seed))
         model_s = 0.0
-        d = self.cfg.phase_channels
-        eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
-        if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
-            eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
-            eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
-        eps_a, eps_s = temperature * eps_a, temperature * eps_s
+        eps_a, eps_s = dancer_noise(n, self.cfg.phase_channels, seed, temperature, unison)
 
         spilled = n * frames > spill.SPILL_DANCER_FRAMES  # a big dance lives in scratch files (troupe.spill)
         rot6d = spill.allocate((n, frames, skeleton.NUM_JOINTS * 6), spilled)
@@ -344,10 +338,7 @@ class DanceGenerator:
             if latents is not None:  # given phase parameters (encode) instead of prior samples
                 z = latents[wi]
             else:
-                z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
-                                offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
-                                amp_log_std=prior.amp_log_std.expand(n, -1),
-                                shift_log_std=prior.shift_log_std.expand(n, -1))
+                z = window_latents(prior, eps_a, eps_s, prev, s, w)
             prev = (z, s)
             # positions at the window start are final (all earlier windows are blended in)
             start_xz = root_xz[:, s]

@@ -38,7 +38,7 @@ from troupe import skeleton, spill
 from troupe.generate import motion_db
 from troupe.generate.motion_db import MUSIC_AHEAD, MotionDatabase
 from troupe.generate.windows import window_starts
-from troupe.model.phase import PhaseParams, unison_noise, window_shift
+from troupe.model.phase import PhaseParams, dancer_noise, window_latents
 
 log = logging.getLogger(__name__)
 
@@ -198,13 +198,7 @@ class PriorPhases:
         frames = max(len(music), self.w)
         self.music = music[torch.arange(frames) % len(music)]
         self.starts = window_starts(frames, self.w)
-        d = model.cfg.phase_channels
-        g = torch.Generator().manual_seed(int(seed))
-        eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
-        if unison > 0:
-            eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
-            eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
-        self.eps_a, self.eps_s = temperature * eps_a, temperature * eps_s
+        self.eps_a, self.eps_s = dancer_noise(n, model.cfg.phase_channels, seed, temperature, unison)
         self.done: list[PhaseParams] = []
         self.prev: tuple[PhaseParams, int] | None = None
 
@@ -214,12 +208,7 @@ class PriorPhases:
         while len(self.done) <= j:
             s = self.starts[len(self.done)]
             prior = self.model.prior_for(self.music[None, s:s + self.w])[0].index(0)
-            n = len(self.eps_a)
-            z = PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * self.eps_a, freq=prior.freq.expand(n, -1),
-                            offset=prior.offset.expand(n, -1), shift=window_shift(prior, self.prev, s, self.eps_s,
-                                                                                    self.w),
-                            amp_log_std=prior.amp_log_std.expand(n, -1),
-                            shift_log_std=prior.shift_log_std.expand(n, -1))
+            z = window_latents(prior, self.eps_a, self.eps_s, self.prev, s, self.w)
             self.prev = (z, s)
             self.done.append(z)
             if len(self.done) > 2:  # only the newest windows are ever asked for again

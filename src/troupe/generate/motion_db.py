@@ -36,6 +36,7 @@ from tqdm import tqdm
 from troupe import __version__, skeleton
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path
+from troupe.generate.options import check_database
 from troupe.generate.windows import window_starts
 from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.music.audio import FEATURE_SLICES
@@ -330,10 +331,7 @@ def build_database(sequences, model: PDVAE, out: str | Path, *, per_group: int =
 
 def _read_arrays(path: Path) -> dict[str, np.ndarray]:
     """Every array of a database file, each checked for its kind and rank; one-line errors otherwise."""
-    if path.is_dir():
-        raise TroupeError(f"motion database {path} is a folder; give a .npz file")
-    if not path.is_file():
-        raise TroupeError(f"motion database {path} not found; build one with troupe data index")
+    check_database(path)
     try:
         with np.load(path, allow_pickle=False) as f:
             missing = sorted(set(_KEYS) - set(f.files))

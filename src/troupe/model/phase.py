@@ -85,6 +85,19 @@ def unison_noise(own: torch.Tensor, common: torch.Tensor, unison: float) -> torc
     return math.sqrt(unison) * common + math.sqrt(1.0 - unison) * own
 
 
+def dancer_noise(n: int, d: int, seed: int, temperature: float = 1.0,
+                 unison: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generation's standard normal draws (n, d) for the amplitudes and the phase shifts of n dancers over d
+    channels, drawn once per dance (a dancer keeps its style from window to window), shared by ``unison``
+    (:func:`unison_noise`) and scaled by ``temperature``. The same seed gives the same draws."""
+    g = torch.Generator().manual_seed(int(seed))
+    eps_a, eps_s = torch.randn(n, d, generator=g), torch.randn(n, d, generator=g)
+    if unison > 0:  # drawn after the rest, so that unison 0 is the independent draws bit for bit
+        eps_a = unison_noise(eps_a, torch.randn(d, generator=g), unison)
+        eps_s = unison_noise(eps_s, torch.randn(d, generator=g), unison)
+    return temperature * eps_a, temperature * eps_s
+
+
 def wrap_cycles(x: torch.Tensor) -> torch.Tensor:
     """Wrap phase differences (cycles) into [-0.5, 0.5)."""
     return torch.remainder(x + 0.5, 1.0) - 0.5
@@ -104,6 +117,17 @@ def window_shift(prior: PhaseParams, prev: tuple[PhaseParams, int] | None, s: in
     z0, s0 = prev
     mid = (s + s0 + w) / 2.0
     return wrap_cycles(prior.freq * (mid - s) - z0.freq * (mid - s0) + z0.shift)
+
+
+def window_latents(prior: PhaseParams, eps_a: torch.Tensor, eps_s: torch.Tensor,
+                   prev: tuple[PhaseParams, int] | None, s: int, w: int) -> PhaseParams:
+    """The dancers' phase parameters (n, d) of the window starting at frame ``s``: the window's prior (d,)
+    sampled with the dancers' draws ``eps_a`` / ``eps_s`` (n, d) (:func:`dancer_noise`), its phase shifts
+    continuing the previous window's (:func:`window_shift`)."""
+    n = len(eps_a)
+    return PhaseParams(amp=prior.amp + prior.amp_log_std.exp() * eps_a, freq=prior.freq.expand(n, -1),
+                       offset=prior.offset.expand(n, -1), shift=window_shift(prior, prev, s, eps_s, w),
+                       amp_log_std=prior.amp_log_std.expand(n, -1), shift_log_std=prior.shift_log_std.expand(n, -1))
 
 
 def periodic_curve(z: PhaseParams, frames: int | torch.Tensor, start: float = 0.0,
