@@ -187,3 +187,12 @@ def test_database_is_plain_arrays(database):
         assert all(name.endswith(".npy") for name in z.namelist())
     with np.load(database, allow_pickle=False) as f:
         assert all(f[k].dtype != object for k in f.files)
+
+
+def test_searches_fall_on_the_beats():
+    beats = np.array([10.2, 25.0, 40.0, 80.0, 81.0])
+    frames = matching.search_frames(beats, 100, most=18)
+    assert frames[0] == 0 and all(b in frames for b in (10, 25, 40, 80))
+    assert 81 not in frames  # a gap under 3 frames is merged
+    gaps = np.diff(frames + [100])
+    assert gaps.max() <= 18 and gaps.min() >= 3

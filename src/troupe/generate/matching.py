@@ -1,6 +1,7 @@
 """The ``match`` engine: each dancer's motion taken from a database of real motion (motion matching).
 
-Every :attr:`MatchSettings.step` frames, one batched search for all dancers at once finds, for each dancer, the
+On every beat of the music (and between beats further apart than :attr:`MatchSettings.step` frames), one
+batched search for all dancers at once finds, for each dancer, the
 database entry (:mod:`troupe.generate.motion_db`) that best continues it. The query is
 
 - the dancer's current pose and velocity (pelvis-relative, heading-free) and heading,
@@ -54,7 +55,8 @@ class MatchSettings:
     """How the search and its transitions run.
 
     Attributes:
-        step: frames between searches (a multiple of :data:`troupe.generate.motion_db.STRIDE`).
+        step: the most frames between two searches (:func:`search_frames`: on the beats, and between beats
+            further apart).
         max_run_s: the longest a dancer plays one clip before it must jump (seconds).
         halflife_s: half-life of a transition's decaying offset (seconds).
         switch_cost: a jump must beat the clip's own continuation by this much (cost units: each block's
@@ -68,7 +70,7 @@ class MatchSettings:
         query_batch: dancers whose costs are computed at once (bounds memory: query_batch x E floats).
     """
 
-    step: int = 9
+    step: int = 18
     max_run_s: float = 1.0
     halflife_s: float = 0.1
     switch_cost: float = 0.05
@@ -79,8 +81,8 @@ class MatchSettings:
     query_batch: int = 256
 
     def __post_init__(self):
-        if self.step <= 0 or self.step % motion_db.STRIDE or self.step > motion_db.MIN_PLAY:
-            raise ValueError(f"step must be a positive multiple of {motion_db.STRIDE} up to {motion_db.MIN_PLAY}")
+        if not 3 <= self.step <= motion_db.MIN_PLAY - motion_db.STRIDE:
+            raise ValueError(f"step must be between 3 and {motion_db.MIN_PLAY - motion_db.STRIDE} frames")
 
 
 # ----------------------------------------------------------------------------- pieces
@@ -115,6 +117,30 @@ def wanted_travel(offset: np.ndarray, heading: np.ndarray, tau_frames: float) ->
     ahead = np.asarray(motion_db.TRAVEL_AHEAD, np.float32)
     back = -offset[:, None, :] * (1.0 - np.exp(-ahead / tau_frames))[None, :, None]
     return motion_db.turn_floor(back, -heading).reshape(len(offset), -1).astype(np.float32)
+
+
+def search_frames(beats: np.ndarray, total: int, most: int) -> list[int]:
+    """The frames (ascending, from 0) where the match engine searches: the music's beats (``beats`` (B,) frame
+    positions, rounded), and between beats further apart than ``most`` frames, evenly; gaps under 3 frames are
+    merged."""
+    marks = [0]
+    for b in sorted(int(round(b)) for b in np.asarray(beats)):
+        if b - marks[-1] >= 3 and b <= total - 3:
+            marks.append(b)
+    out = []
+    for a, b in zip(marks, marks[1:] + [total]):
+        parts = max(1, math.ceil((b - a) / most))
+        out += [a + (i * (b - a)) // parts for i in range(parts)]
+    return out
+
+
+def continuation(db: MotionDatabase, cur: np.ndarray) -> np.ndarray:
+    """The entry (n,) each dancer continues through from database frame ``cur`` (n,): its clip's entry nearest
+    the play head (searches fall on beats, not on the entries' grid); -1 where the clip ends too soon."""
+    clip = db.clip_of[cur]
+    first = db.clip_start[clip]
+    grid = first + np.rint((cur - first) / motion_db.STRIDE).astype(np.int64) * motion_db.STRIDE
+    return db.entry_of[np.minimum(grid, db.clip_start[clip + 1] - 1)]
 
 
 class Search:
@@ -248,8 +274,8 @@ def match(model, db: MotionDatabase, features: np.ndarray, beats: np.ndarray, po
     root_xz = np.zeros((n, total, 2), np.float32)
     pos = np.asarray(pos0, np.float32)
     xz = pos.copy()  # where each dancer is at the next frame to write
-    step, halflife = settings.step, settings.halflife_s * fps
-    max_run = max(step, int(round(settings.max_run_s * fps)))
+    halflife = settings.halflife_s * fps
+    max_run = max(settings.step, int(round(settings.max_run_s * fps)))
     cur = np.zeros(n, np.int64)  # database frame each dancer shows next
     yaw = np.zeros(n, np.float32)  # the turn applied to its clip
     run = np.zeros(n, np.int64)  # frames played of the current clip
@@ -258,10 +284,10 @@ def match(model, db: MotionDatabase, features: np.ndarray, beats: np.ndarray, po
     since = np.zeros(n, np.int64)  # frames since the last jump
     last = np.zeros((n, CHANNELS), np.float32)  # the last frame written
     switches = 0
-    steps = list(range(0, total, step))
+    steps = search_frames(beats, total, settings.step)
     bar = tqdm(total=len(steps), desc="matching", unit="step", disable=not progress)
     for si, f0 in enumerate(steps):
-        k = min(step, total - f0)
+        k = (steps[si + 1] if si + 1 < len(steps) else total) - f0
         music = motion_db.music_vectors(keys[motion_db.ahead(np.array([f0]), total - 1, MUSIC_AHEAD)])
         blocks = {"phase": phases.vectors(f0), "music": np.repeat(music, n, axis=0)}
         if f0 == 0:  # no pose yet: the clips' own mean pose stands in, facing the front
@@ -281,8 +307,8 @@ def match(model, db: MotionDatabase, features: np.ndarray, beats: np.ndarray, po
             clip = db.clip_of[cur]
             best = search.nearest(query, exclude_clip=clip, travel=travel)
             cost = search.cost_of(query, best) + pull * search.travel_cost(travel[0], best)
-            cont = db.entry_of[cur]
-            can_stay = (cont >= 0) & (run + step <= max_run)
+            cont = continuation(db, cur)
+            can_stay = (cont >= 0) & (run + k <= max_run)
             stay_cost = np.full(n, np.inf, np.float32)
             if can_stay.any():
                 ok = np.flatnonzero(can_stay)
