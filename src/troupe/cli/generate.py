@@ -207,16 +207,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "their own timing, chosen for the beat)")
     p.add_argument("--no-sway", action="store_true",
                    help="root paths and heights from the global motion predictor alone (default: plus the fast "
-                        "part of the decoder's own root motion, its steps, weight shifts and bounce)")
+                        "part of the decoder's own root motion, its steps, weight shifts and bounce); --engine neural "
+                        "only")
     p.add_argument("--no-ground", action="store_true",
                    help="leave the root height as generated (default: the pelvis stands on the feet in contact, "
                         "the lowest foot joint of a planted leg on the floor; jumps keep their arc)")
     p.add_argument("--no-steps", action="store_true",
                    help="hold the feet as they are while a dancer travels or turns (default: its feet step along its "
-                        "path and round its turns on the music's beats, so travel is walked, not glided)")
+                        "path and round its turns on the music's beats, so travel is walked, not glided); --engine "
+                        "neural only")
     p.add_argument("--no-turns", action="store_true",
                    help="keep the decoder's own heading (default, with a checkpoint that has a turn plan: the "
-                        "dancers turn along headings drawn phrase by phrase from the turns of its training data)")
+                        "dancers turn along headings drawn phrase by phrase from the turns of its training data); "
+                        "--engine neural only")
     p.add_argument("--temperature", type=non_negative_float, default=1.0, metavar="T",
                    help=f"spread of the dancers' sampled styles around the music's mean dance, as a multiple of "
                         f"the model's own (default 1; 0: every dancer the mean dance; above 1, at most "
