@@ -7,8 +7,10 @@ Joint facts live in :mod:`troupe.skeleton`, the frame-vector layout in
 #: Default motion frame rate (frames per second). AIOZ-GDance is 30 fps.
 FPS = 30
 
-#: Units and axes used everywhere: metres, y up, the floor is the plane y = 0.
-UP_AXIS = 1
+#: Units and axes used everywhere: metres, y up, the floor is the plane y = 0. UP is the index of the
+#: up axis in a position (x, y, z); HORIZONTAL the indices of the floor plane's axes.
+UP = 1
+HORIZONTAL = (0, 2)
 
 #: Default limits that keep one run's time and memory bounded; each can be raised with a flag
 #: (``troupe generate --max-seconds / --max-dancers``) or a keyword of the same name.

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.ndimage import gaussian_filter1d
+from scipy.signal import find_peaks
 
 from troupe import skeleton
 from troupe.constants import FPS
@@ -188,3 +190,35 @@ def pack_numpy(layout: MotionLayout, smpl_poses: np.ndarray, root_trans: np.ndar
     with torch.no_grad():
         out = layout.pack(torch.as_tensor(smpl_poses, dtype=torch.float32), torch.as_tensor(root_trans, dtype=torch.float32))
     return out.numpy()
+
+
+# A dancer's kinematic beats: the frames where its mean joint speed has a local minimum. Both
+# data-making (troupe.synth, ``troupe data build``) and generation (beat snapping) find them.
+
+#: Gaussian sigma (s) on the joint speed before its minima are found by :func:`joint_speed_minima`
+#: (``troupe data build``); beat snapping smooths by the beat score's own BAILANDO_SMOOTH_S.
+KINEMATIC_SMOOTH_S = 0.05
+#: Kinematic beats closer than this (s) are one beat.
+MIN_BEAT_GAP_S = 0.15
+
+
+def joint_speed_minima(joints: np.ndarray, fps: float) -> np.ndarray:
+    """Kinematic beats of one dancer from world joints (t, 24, 3), m: frames (k,) int64 where the
+    mean joint speed, smoothed, has a local minimum (at least MIN_BEAT_GAP_S apart)."""
+    if len(joints) < 3:
+        return np.zeros(0, dtype=np.int64)
+    _, minima = speed_minima(mean_joint_speed(joints, fps), KINEMATIC_SMOOTH_S * fps, fps)
+    return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
+
+
+def mean_joint_speed(joints: np.ndarray, fps: float) -> np.ndarray:
+    """World joints (t, 24, 3), m -> mean joint speed (t - 1,) m/s, entry i between frames i and i + 1."""
+    return np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps
+
+
+def speed_minima(speed: np.ndarray, sigma_frames: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """``speed`` (t,) smoothed by a Gaussian of ``sigma_frames`` frames, and the indices of its local
+    minima, at least MIN_BEAT_GAP_S apart."""
+    speed = gaussian_filter1d(speed, sigma_frames, mode="nearest")
+    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
+    return speed, minima

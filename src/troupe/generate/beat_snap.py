@@ -25,43 +25,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 from scipy.interpolate import PchipInterpolator
-from scipy.ndimage import gaussian_filter1d
-from scipy.signal import find_peaks
 
 from troupe import skeleton, spill
 from troupe.constants import MAX_SHIFT_S
+from troupe.motion import MIN_BEAT_GAP_S, mean_joint_speed, speed_minima
 from troupe.metrics.beat import BAILANDO_SMOOTH_S
 
-#: Gaussian sigma (s) on the joint speed before its minima are found by :func:`joint_speed_minima`
-#: (``troupe data build``); snapping smooths by the beat score's own BAILANDO_SMOOTH_S.
-KINEMATIC_SMOOTH_S = 0.05
-#: Kinematic beats closer than this (s) are one beat.
-MIN_BEAT_GAP_S = 0.15
 #: The playback rate between anchors stays within 1 +- this.
 MAX_RATE_CHANGE = 0.35
-
-
-def joint_speed_minima(joints: np.ndarray, fps: float) -> np.ndarray:
-    """Kinematic beats of one dancer from world joints (t, 24, 3), m: frames (k,) int64 where the
-    mean joint speed, smoothed, has a local minimum (at least MIN_BEAT_GAP_S apart). ``troupe data
-    build`` finds a mocap clip's beats with it too."""
-    if len(joints) < 3:
-        return np.zeros(0, dtype=np.int64)
-    _, minima = _speed_minima(_mean_joint_speed(joints, fps), KINEMATIC_SMOOTH_S * fps, fps)
-    return (minima + 1).astype(np.int64)  # speed[k] is between frames k and k + 1
-
-
-def _mean_joint_speed(joints: np.ndarray, fps: float) -> np.ndarray:
-    """World joints (t, 24, 3), m -> mean joint speed (t - 1,) m/s, entry i between frames i and i + 1."""
-    return np.linalg.norm(np.diff(joints, axis=0), axis=-1).mean(-1) * fps
-
-
-def _speed_minima(speed: np.ndarray, sigma_frames: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """``speed`` smoothed by a Gaussian of ``sigma_frames`` and the indices of its local minima, at
-    least MIN_BEAT_GAP_S apart."""
-    speed = gaussian_filter1d(speed, sigma_frames, mode="nearest")
-    minima, _ = find_peaks(-speed, distance=max(1, int(round(MIN_BEAT_GAP_S * fps))))
-    return speed, minima
 
 
 def kinematic_beat_times(joints: np.ndarray, fps: float, smooth_s: float = BAILANDO_SMOOTH_S) -> np.ndarray:
@@ -74,7 +45,7 @@ def kinematic_beat_times(joints: np.ndarray, fps: float, smooth_s: float = BAILA
     """
     if len(joints) < 4:
         return np.zeros(0)
-    speed, k = _speed_minima(_mean_joint_speed(joints, fps).astype(np.float64), smooth_s * fps, fps)
+    speed, k = speed_minima(mean_joint_speed(joints, fps).astype(np.float64), smooth_s * fps, fps)
     k = k[(k > 0) & (k < len(speed) - 1)]
     before, at, after = speed[k - 1], speed[k], speed[k + 1]
     curve = before - 2.0 * at + after

@@ -33,7 +33,7 @@ import torch
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from troupe import skeleton
-from troupe.metrics.foot import HORIZONTAL
+from troupe.constants import HORIZONTAL
 
 #: (hip, knee, ankle, toe) joint indices of the left and the right leg.
 LEGS: tuple[tuple[int, int, int, int], ...] = ((1, 4, 7, 10), (2, 5, 8, 11))

@@ -25,13 +25,12 @@ from __future__ import annotations
 import numpy as np
 
 from troupe import skeleton
+from troupe.constants import HORIZONTAL, UP
 
 #: EDGE multiplies the mean by 1e4 to give readable numbers.
 PFC_SCALE = 1e4
 #: Largest pelvis acceleration (m/s^2, after the clamp) that still counts as none (module docstring).
 STILL_ACCELERATION = 1e-3
-UP = 1
-HORIZONTAL = (0, 2)
 
 
 def pfc(joints: np.ndarray, fps: int) -> np.ndarray:

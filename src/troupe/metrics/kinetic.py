@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from troupe import skeleton
+from troupe.constants import HORIZONTAL, UP
 
 #: AIST++'s sliding window (frames each side) for the per-dancer kinetic features.
 SLIDING_WINDOW = 2
@@ -39,9 +40,6 @@ SLIDING_WINDOW = 2
 GROUP_SLIDING_WINDOW = 1
 #: GCD's log compression of kinetic energies, ``log(1 + LOG_SCALE * x)`` (``m = 1.5`` in its code).
 LOG_SCALE = 1.5
-#: Index of the up axis (y).
-UP = 1
-HORIZONTAL = (0, 2)
 
 
 def _check_joints(joints: np.ndarray, min_frames: int = 3) -> np.ndarray:

@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from troupe.config import LossConfig
-from troupe.metrics.kinetic import HORIZONTAL, UP
+from troupe.constants import HORIZONTAL, UP
 from troupe.model.global_motion import integrate
 from troupe.model.pdvae import PDVAE, PDVAEOutput
 from troupe.model.phase import PhaseParams, gaussian_kl, phase_features

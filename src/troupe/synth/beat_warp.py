@@ -11,7 +11,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from troupe import skeleton
 from troupe.data import gdance
-from troupe.generate.beat_snap import joint_speed_minima
+from troupe.motion import joint_speed_minima
 from troupe.synth import choreo_synth
 
 SKIP_COST = 0.5  # score lost per kinematic beat left off the music's beats (a match gains 1)

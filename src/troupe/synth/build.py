@@ -5,7 +5,7 @@ Method:
 1. every BVH clip is retargeted onto SMPL (:mod:`troupe.data.retargeting`), resampled to the
    model's frame rate and put on the floor;
 2. its kinematic beats are the local minima of the mean joint speed (smoothed over
-   :data:`troupe.generate.beat_snap.KINEMATIC_SMOOTH_S`), the music's beats come from :func:`troupe.music.audio.music_features`;
+   :data:`troupe.motion.KINEMATIC_SMOOTH_S`), the music's beats come from :func:`troupe.music.audio.music_features`;
 3. each clip is time-warped so its beats fall on the music's beats: a dynamic programme
    pairs kinematic beats with music beats (in order; a pair may skip music beats, so a
    clip can move at half time; skipping a kinematic beat costs SKIP_COST) such that the
