@@ -53,6 +53,9 @@ HOLD_LEASH_M = 0.05
 #: airborne frames unchanged. 2 cm released more steps on one song and fewer on another, with more
 #: skate; 4 cm released fewer (see docs/experiments.md).
 RELEASE_LIFT_M = 0.03
+#: A foot point moving up or down slower than this (m/s) next to a held stretch is still on the floor
+#: (:func:`grown_to_floor`).
+SETTLED_SPEED = 0.15
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
@@ -65,6 +68,14 @@ def leg_contacts(foot_contacts: np.ndarray) -> np.ndarray:
     c = np.asarray(foot_contacts) > 0.5
     order = {j: i for i, j in enumerate(skeleton.FOOT_JOINTS)}
     return np.stack([c[..., order[a]] | c[..., order[f]] for _, _, a, f in LEGS], axis=-1)
+
+
+def toe_contacts(foot_contacts: np.ndarray) -> np.ndarray:
+    """Per-leg toe contact (n, t, 2) bool (left, right) from per-joint contacts (n, t, 4) in the order of
+    :data:`troupe.skeleton.FOOT_JOINTS`."""
+    c = np.asarray(foot_contacts) > 0.5
+    order = {j: i for i, j in enumerate(skeleton.FOOT_JOINTS)}
+    return np.stack([c[..., order[f]] for _, _, _, f in LEGS], axis=-1)
 
 
 def detect_contacts(predicted: np.ndarray, joints: np.ndarray, fps: int, threshold: float = 0.5) -> np.ndarray:
@@ -93,6 +104,27 @@ def lifted(ankle_height: np.ndarray, release: float = RELEASE_LIFT_M) -> np.ndar
     return h - np.percentile(h, 2, axis=1, keepdims=True) > release
 
 
+def grown_to_floor(held: np.ndarray, height: np.ndarray, fps: float, release: float = RELEASE_LIFT_M) -> np.ndarray:
+    """``held`` (n, t, 2) bool grown over the frames next to each held stretch where the point, world height
+    ``height`` (n, t, 2) m, is still on the floor: within ``release`` m of its floor (:func:`lifted`) and
+    moving up or down slower than :data:`SETTLED_SPEED`, and the frame either side. A held stretch then
+    starts on the frame the foot comes down on and ends on the one it leaves from, and the lock's blend falls
+    in the air: a blend on the floor slides the foot."""
+    h = np.asarray(height, np.float64)
+    still = np.zeros(h.shape, bool)
+    still[:, 1:] = np.abs(np.diff(h, axis=1)) * fps < SETTLED_SPEED
+    low = (~lifted(h, release) & still) | held
+    out = held.copy()
+    for i in range(h.shape[0]):
+        for leg in range(h.shape[2]):
+            x = np.concatenate(([False], low[i, :, leg], [False])).astype(np.int8)
+            edges = np.flatnonzero(np.diff(x))
+            for a, b in zip(edges[::2], edges[1::2]):
+                if held[i, a:b, leg].any():
+                    out[i, max(a - 1, 0):b + 1, leg] = True  # and the frame it arrives on and the one it leaves from
+    return out
+
+
 def _drop_short(c: np.ndarray, min_len: int) -> np.ndarray:
     """``c`` (m, t) bool without runs of True shorter than ``min_len``."""
     out = c.copy()
@@ -106,12 +138,13 @@ def _drop_short(c: np.ndarray, min_len: int) -> np.ndarray:
 
 
 def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRAMES,
-                 min_len: int = MIN_CONTACT_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+                 min_len: int = MIN_CONTACT_FRAMES, height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Held ankle positions and their weights.
 
     Args:
         ankles: world ankle positions (m, t, 3), one row per leg of a dancer.
         contact: (m, t) bool.
+        height: the held height (m) of every contact (None: each contact's mean height).
 
     Returns:
         (targets (m, t, 3), weight (m, t) in [0, 1]): inside a contact the target is the
@@ -133,6 +166,8 @@ def lock_targets(ankles: np.ndarray, contact: np.ndarray, blend: int = BLEND_FRA
     for k in range(3):
         held[:, k] = np.bincount(key, weights=ankles[..., k][c], minlength=m * (t + 1))
     held /= np.maximum(size, 1)[:, None]
+    if height is not None:
+        held[:, 1] = height
     # the nearest contact frame before and after every frame
     idx = np.broadcast_to(np.arange(t), (m, t))
     prev = np.maximum.accumulate(np.where(c, idx, -10 * t), axis=1)
@@ -241,7 +276,8 @@ def two_bone_ik(rot: torch.Tensor, glob: torch.Tensor, joints: torch.Tensor, leg
 def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarray,
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
               ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None,
-              floor: bool = False, release: float | None = None, turn_steps: bool = False):
+              floor: bool = False, release: float | None = None, turn_steps: bool = False,
+              toe_contact: np.ndarray | None = None):
     """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
@@ -263,6 +299,10 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         release: metres; a leg whose ankle is more than this above its floor (after ``ground``) is not
             held, whatever ``contact`` says (:data:`RELEASE_LIFT_M` for contacts found in generated motion;
             None: every contact is held).
+        toe_contact: (n, t, 2) bool per leg, where its toe is planted (None: the ankle is held). Where it is,
+            the toe is held instead of the ankle: the whole foot moves by the toe's correction (the ankle keeps
+            its world orientation), so a planted toe stays exactly where it was put down, heel lifting or not,
+            and with ``floor`` it stands on the floor (y = 0), as the data's planted toes do.
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -285,13 +325,20 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     ankle_idx = [leg[2] for leg in LEGS]
     ankles = joints[..., ankle_idx, :].numpy()  # (n, t, 2, 3)
     contact = np.asarray(contact, bool)
-    if release is not None:
-        contact = contact & ~lifted(ankles[..., 1], release)
-    flat_t, flat_w = lock_targets(ankles.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
-                                  contact.transpose(0, 2, 1).reshape(n * 2, t), blend)
-    held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
-    weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)  # (n, t, 2)
-    target = ankles + weight[..., None] * leashed(held - ankles, leash)
+    toe_held = np.zeros_like(contact) if toe_contact is None else contact & np.asarray(toe_contact, bool)
+    ankle_held = contact & ~toe_held
+    if release is not None:  # each held point's own height: a planted toe under a raised heel is held
+        ankle_held &= ~lifted(ankles[..., 1], release)
+    target, weight = _held(ankles, ankle_held, blend, leash)
+    if toe_held.any():  # the toe's correction moves the whole foot
+        toes = joints[..., [leg[3] for leg in LEGS], :].numpy()
+        if release is not None:
+            toe_held &= ~lifted(toes[..., 1], release)
+        toe_held = grown_to_floor(toe_held, toes[..., 1], fps, RELEASE_LIFT_M if release is None else release)
+        toe_target, toe_weight = _held(toes, toe_held, blend, leash, 0.0 if floor else None)
+        w = toe_weight[..., None]
+        target = ankles + w * (toe_target - toes) + (1.0 - w) * (target - ankles)
+        weight = np.maximum(weight, toe_weight)
     if steps:
         target, weight = _with_steps(target, weight, joints.numpy(), rot[..., 0, :, :].numpy(), root, fps, beats,
                                      turn_steps)
@@ -326,6 +373,19 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
                 out[..., jt, :][on] = aa[:, col]
     result = (out.reshape(n, t, -1), root)
     return result + ((joints.numpy(),) if with_joints else ())
+
+
+def _held(points: np.ndarray, contact: np.ndarray, blend: int, leash: float | None,
+          height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Targets (n, t, 2, 3) m and weights (n, t, 2) that hold one foot point per leg, ``points``
+    (n, t, 2, 3) world positions, through its ``contact`` (n, t, 2) stretches (:func:`lock_targets`, at
+    ``height``), each within ``leash`` (m) of the point's own position."""
+    n, t = contact.shape[:2]
+    flat_t, flat_w = lock_targets(points.transpose(0, 2, 1, 3).reshape(n * 2, t, 3),
+                                  contact.transpose(0, 2, 1).reshape(n * 2, t), blend, height=height)
+    held = flat_t.reshape(n, 2, t, 3).transpose(0, 2, 1, 3)
+    weight = flat_w.reshape(n, 2, t).transpose(0, 2, 1)
+    return points + weight[..., None] * leashed(held - points, leash), weight
 
 
 def _above_floor(target: np.ndarray, weight: np.ndarray, joints: np.ndarray,

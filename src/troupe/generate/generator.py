@@ -215,7 +215,8 @@ class DanceGenerator:
                 # and the contacts to lock work on the joints foot_lock computes
                 p, r, j = footlock.foot_lock(p, r, found, with_joints=True, ground=opts.ground, steps=steps,
                                              fps=self.cfg.fps, beats=feats.beat_positions, floor=opts.ground,
-                                             release=footlock.RELEASE_LIFT_M, turn_steps=headings is not None)
+                                             release=footlock.RELEASE_LIFT_M, turn_steps=headings is not None,
+                                             **self._lock_feet(contacts, part, neural))
             else:
                 j = skeleton.smpl_to_joints(p, r)
                 if opts.ground:
@@ -227,8 +228,27 @@ class DanceGenerator:
             joints[part] = j
             spill.release(poses, joints, contacts)
         log.info("separating bodies that touch")
+        placed = root.copy()
         joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
+        if opts.foot_lock and not neural:  # the database's feet stay exactly planted where bodies were pushed apart
+            pushed = np.flatnonzero(np.abs(root - placed).max(axis=(1, 2)) > 0)
+            size = max(1, CHUNK_DANCER_FRAMES // max(total, 1))
+            for part in (pushed[i:i + size] for i in range(0, len(pushed), size)):
+                poses[part], root[part], joints[part] = footlock.foot_lock(
+                    np.asarray(poses[part]), root[part], footlock.leg_contacts(np.asarray(contacts[part])),
+                    with_joints=True, fps=self.cfg.fps, floor=opts.ground, release=footlock.RELEASE_LIFT_M,
+                    **self._lock_feet(contacts, part, neural))
+                spill.release(poses, joints)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
+
+    @staticmethod
+    def _lock_feet(contacts: np.ndarray, part, neural: bool) -> dict:
+        """Foot locking's per-engine keywords for dancers ``part`` of ``contacts`` (n, T, 4): the neural engine's
+        ankles on a leash (:data:`footlock.HOLD_LEASH_M`); the match engine's toes, planted in the database,
+        held exactly (no leash: its clips travel as the data did)."""
+        if neural:
+            return {}
+        return {"toe_contact": footlock.toe_contacts(np.asarray(contacts[part])), "leash": None}
 
     @torch.no_grad()
     def encode(self, smpl_poses: np.ndarray, root_trans: np.ndarray, music: audio.MusicFeatures) -> list[PhaseParams]:
