@@ -78,10 +78,62 @@ def test_generated_files_find_their_music_or_are_noted(small_dataset, tmp_path):
     Choreography(unknown.smpl_poses, unknown.root_trans, unknown.joints, 30).save(folder / "mystery.npz")
     result = evaluate(folder, small_dataset, progress=False)
     assert result.info["generated"]["groups"] == 4
-    assert len(result.notes) == 1 and "mystery.npz" in result.notes[0] and "beat alignment skipped" in result.notes[0]
+    music_notes = [n for n in result.notes if ".npz" in n]
+    assert len(music_notes) == 1 and "mystery.npz" in music_notes[0] and "beat alignment skipped" in music_notes[0]
     assert np.isfinite(result.metrics["mmc"]) and result.floor is not None
     table = format_table(result)
     assert table.splitlines()[1].startswith("generated") and "floor" in table.splitlines()[2]
+
+
+def test_a_single_file_too_small_a_set_is_noted(small_dataset, tmp_path, capsys, caplog):
+    """One generated .npz of one dancer, 3 s long, against a one-group test split: every figure that
+    means little or is left out says so, in the JSON and on the terminal after the table."""
+    name = gdance.read_split(small_dataset, "test")[0]
+    poses, trans, _ = gdance.read_motion(small_dataset / "motions_smpl" / f"{name}.pkl")
+    one = tmp_path / f"{name}.npz"
+    Choreography.from_smpl(poses[:1, :90], trans[:1, :90], fps=30).save(one)
+    out = tmp_path / "m.json"
+    code, stdout, err = _run(["evaluate", str(one), "--reference", str(small_dataset), "--out", str(out), "--quiet"],
+                             capsys)
+    assert code == 0, err
+    data = json.loads(out.read_text())
+    assert data["generated"]["groups"] == 1 and data["generated"]["dancers"] == 1
+    notes = data["notes"]
+    assert data["metrics"]["gmr"] is None and data["metrics"]["gmc"] is None and data["metrics"]["div_k"] is None
+    assert any(n.startswith("FID_k and FID_g and Div_k and Div_g left out (-): the generated set has 1 dancer")
+               for n in notes), notes
+    assert any(n.startswith("GMR left out (-): the reference (test split) has 1 group") for n in notes), notes
+    assert any(n.startswith("GMC left out (-): undefined in every group of the generated set (each has a single")
+               for n in notes), notes
+    assert any("the generated dances last 3.0 s on average, the reference's 10.0 s" in n for n in notes), notes
+    assert any(n.startswith("floor: FID_k and FID_g mean little: the train split has") and "rank at most" in n
+               for n in notes), notes
+    assert "GMR" in stdout and "note" not in stdout
+    assert [r.getMessage() for r in caplog.records if r.levelname == "WARNING"] == [f"note: {n}" for n in notes]
+    # a file that is not a choreography .npz is refused in one line
+    code, _, err = _run(["evaluate", str(small_dataset / "synth_info.json"), "--reference", str(small_dataset)], capsys)
+    assert code == 2 and "neither a folder nor a choreography .npz file" in err
+    _one_line_error(err)
+
+
+def test_sample_notes_by_set_size():
+    """No note for a set larger than its feature dimensions; a rank note at or below them; left out below 2."""
+    from troupe.metrics.evaluate import SetFeatures, sample_notes
+
+    def feats(dancers, groups):
+        return SetFeatures(np.zeros((dancers, 72)), np.zeros((dancers, 32)), np.zeros((groups, 72)), {}, groups,
+                           dancers, 100 * groups, 30)
+
+    assert sample_notes("generated set", feats(200, 80)) == []
+    assert sample_notes("generated set", feats(50, 80)) == [
+        "FID_k means little: the generated set has 50 dancers of 80 groups for 72 feature dimensions, so its "
+        "covariance has rank at most 49 and the distance reflects how few they are as much as the dances; "
+        "73 dancers or more are needed"]
+    (gmr,) = sample_notes("reference (test split)", feats(200, 40), generated=False)
+    assert gmr.startswith("GMR means little: the reference (test split) has 40 groups for 72") and "rank at most 39" in gmr
+    assert sample_notes("reference", feats(1, 1), generated=False) == [
+        "FID_k and FID_g left out (-): the reference has 1 dancer of 1 group, and a Frechet distance or a diversity "
+        "needs at least 2", "GMR left out (-): the reference has 1 group, and a Frechet distance needs at least 2"]
 
 
 def test_user_errors_are_one_line(small_dataset, tmp_path, capsys):

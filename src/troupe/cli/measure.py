@@ -10,6 +10,7 @@ from troupe.cli.main import positive_int, seconds
 
 def cmd_evaluate(args: argparse.Namespace) -> None:
     import json
+    import logging
 
     from troupe.fileio import atomic_path, check_output_path
     from troupe.metrics.evaluate import evaluate, format_table, to_json
@@ -19,6 +20,8 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     result = evaluate(args.generated, args.reference, split=args.split, generated_split=args.generated_split,
                       floor=not args.no_floor, published_bug=args.published_bug, progress=not args.quiet)
     print(format_table(result))
+    for note in result.notes:  # after the table, whose "-" and figures they explain
+        logging.getLogger("troupe").warning("note: %s", note)
     if args.out:
         with atomic_path(args.out, overwrite=args.overwrite) as tmp:
             tmp.write_text(json.dumps(to_json(result), indent=2) + "\n")
@@ -61,13 +64,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe evaluate`` and ``troupe bench``."""
     splits = ("train", "val", "test")
     p = sub.add_parser("evaluate", help="score generated dances with the field's metrics against a dataset")
-    p.add_argument("generated", metavar="GENERATED_DIR",
-                   help="folder of choreography .npz files, or a dataset folder (its --generated-split is scored)")
+    p.add_argument("generated", metavar="GENERATED",
+                   help="a choreography .npz file, a folder of them, or a dataset folder (its --generated-split is "
+                        "scored); notes after the table say where a figure means little (too few dancers or groups "
+                        "for a Frechet distance, a metric left out and why)")
     p.add_argument("--reference", required=True, metavar="DATASET_DIR", help="real dataset in the AIOZ-GDance layout")
     p.add_argument("--out", metavar="METRICS.json", help="also write the metrics as JSON")
     p.add_argument("--split", default="test", choices=splits, help="reference split to compare with (default test)")
     p.add_argument("--generated-split", default="test", choices=splits,
-                   help="when GENERATED_DIR is a dataset: the split scored as generated (default test)")
+                   help="when GENERATED is a dataset: the split scored as generated (default test)")
     p.add_argument("--published-bug", action="store_true",
                    help="reproduce the published evaluation code's acceleration bug and 1/120 s frame time")
     p.add_argument("--no-floor", action="store_true", help="skip scoring the reference's train split (the floor)")

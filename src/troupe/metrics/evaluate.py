@@ -1,7 +1,7 @@
 """``troupe evaluate``: the field's metrics for generated group dances against a reference dataset.
 
-The generated set is a folder of choreography ``.npz`` files (:class:`troupe.outputs.choreography.Choreography`)
-or a dataset folder in the AIOZ-GDance layout (then one of its splits is the generated set). The
+The generated set is a folder of choreography ``.npz`` files (:class:`troupe.outputs.choreography.Choreography`),
+one such file, or a dataset folder in the AIOZ-GDance layout (then one of its splits is the generated set). The
 reference is a split (by default the test split) of a dataset. Every metric of :mod:`troupe.metrics` is computed and reported in
 the layout of the PDVAE paper's Table 1; the reference's train split scored against its test split
 is reported too, as the floor: what real data of the same kind scores.
@@ -10,12 +10,15 @@ Per dancer: kinetic and geometric features (FID_k, FID_g, Div_k = GenDiv, Div_g)
 (MMC = GCD's variant, BAS = Bailando's, BAS_fact = FACT's), PFC and foot skate. Per group: GMR, GMC and TIF.
 Scores of a group are means over its dancers; set scores are means over groups (groups where a
 score is undefined, e.g. GMC of a single dancer or BAS without music, are left out).
+
+The result's notes say where a figure means little: a Frechet distance (FID_k, FID_g, GMR) from
+too few samples for its feature dimensions (:func:`sample_notes`), a metric left out and why, and
+generated dances much shorter or longer than the reference's (:func:`length_note`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,10 +31,9 @@ from troupe import __version__
 from troupe import metrics as M
 from troupe.data import gdance
 from troupe.errors import TroupeError
+from troupe.metrics.frechet import MIN_SAMPLES
 from troupe.music import feature_cache
 from troupe.outputs.choreography import Choreography, file_sha256
-
-log = logging.getLogger(__name__)
 
 #: Table columns: (result key, heading, which way is better).
 COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -43,6 +45,21 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 #: Per-group scores, averaged over groups.
 GROUP_SCORES: tuple[str, ...] = ("mmc", "bas", "bas_fact", "pfc", "skate", "gmc", "tif")
 MIN_FRAMES = 3
+#: Metrics over a set's samples: (result key, :class:`SetFeatures` field or None for Div's, which
+#: needs only :data:`~troupe.metrics.frechet.MIN_SAMPLES` generated ones, what one sample is).
+SET_METRICS: tuple[tuple[str, str | None, str], ...] = (
+    ("fid_k", "kinetic", "dancers"), ("fid_g", "geometric", "dancers"), ("div_k", None, "dancers"),
+    ("div_g", None, "dancers"), ("gmr", "group", "groups"),
+)
+#: Why a per-group score is undefined in a group (NaN), for the notes.
+UNDEFINED_BECAUSE: dict[str, str] = {
+    "mmc": "its music is unknown or no motion beat was found", "bas": "its music is unknown",
+    "bas_fact": "its music is unknown or no motion beat was found",
+    "skate": "no dancer's foot comes within the contact height of the floor", "gmc": "it has a single dancer",
+}
+#: Generated dances this many times shorter or longer on average than the reference's are noted.
+LENGTH_RATIO = 2.0
+HEADINGS: dict[str, str] = {key: heading for key, heading, _ in COLUMNS} | {"bas_fact": "BAS_fact"}
 
 
 @dataclass(frozen=True)
@@ -203,6 +220,68 @@ def set_features(groups: Iterable[Group], total: int | None = None, published_bu
     )
 
 
+def _count(n: int, unit: str) -> str:
+    return f"{n} {unit[:-1] if n == 1 else unit}"
+
+
+def sample_notes(label: str, feats: SetFeatures, generated: bool = True) -> list[str]:
+    """Notes on the set metrics (:data:`SET_METRICS`) that a set ``label`` is too small for.
+
+    Fewer than :data:`~troupe.metrics.frechet.MIN_SAMPLES` samples: the metric is left out (NaN).
+    At most c samples in c feature dimensions: the covariance (rank at most n - 1) is singular, and
+    the Frechet distance then depends on the number of samples as much as on the dances; a generated
+    set can even score below the floor. Div is a mean over the generated set's pairs only, so only a generated
+    set (``generated``) is checked for it.
+    """
+    notes = []
+    for unit, n in (("dancers", feats.dancers), ("groups", feats.groups)):
+        keys = [(k, attr) for k, attr, u in SET_METRICS if u == unit and (attr is not None or generated)]
+        left_out = [HEADINGS[k] for k, _ in keys if n < MIN_SAMPLES]
+        dims = {HEADINGS[k]: getattr(feats, attr).shape[1] for k, attr in keys
+                if attr is not None and MIN_SAMPLES <= n <= getattr(feats, attr).shape[1]}
+        of = f" of {_count(feats.groups, 'groups')}" if unit == "dancers" else ""
+        if left_out:
+            notes.append(f"{' and '.join(left_out)} left out (-): the {label} has {_count(n, unit)}{of}, and "
+                         f"{'a Frechet distance or a diversity' if unit == 'dancers' else 'a Frechet distance'} "
+                         f"needs at least {MIN_SAMPLES}")
+        if dims:
+            names = " and ".join(dims)
+            notes.append(f"{names} {'mean' if len(dims) > 1 else 'means'} little: the {label} has {_count(n, unit)}"
+                         f"{of} for {' and '.join(map(str, dims.values()))} feature dimensions, so its covariance has "
+                         f"rank at most {n - 1} and the distance reflects how few they are as much as the dances; "
+                         f"{max(dims.values()) + 1} {unit} or more are needed")
+    return notes
+
+
+def score_notes(label: str, feats: SetFeatures) -> list[str]:
+    """Notes on the per-group scores (:data:`GROUP_SCORES`) undefined in every group of a set ``label``
+    (the metric is left out) or, for GMC, in some of them (its mean is over the others)."""
+    notes = []
+    for key, values in feats.scores.items():
+        undefined = int(np.count_nonzero(~np.isfinite(values)))
+        why = UNDEFINED_BECAUSE.get(key, "it is undefined there")
+        if undefined == len(values):
+            notes.append(f"{HEADINGS[key]} left out (-): undefined in every group of the {label} "
+                         f"({why.replace('its ', 'their ').replace('it has', 'each has')})")
+        elif undefined and key == "gmc":
+            notes.append(f"GMC is the mean of {len(values) - undefined} of the {label}'s {feats.groups} groups: "
+                         f"{_count(undefined, 'groups')} with a single dancer left out")
+    return notes
+
+
+def length_note(generated: SetFeatures, reference: SetFeatures) -> str | None:
+    """A note when the generated dances last :data:`LENGTH_RATIO` times less or more on average than the
+    reference's: the features are means over each dance's frames, so their spread, hence FID_k, FID_g
+    and Div, depends on the length too."""
+    gen_s = generated.frames / generated.groups / generated.fps
+    ref_s = reference.frames / reference.groups / reference.fps
+    if 1 / LENGTH_RATIO <= gen_s / ref_s <= LENGTH_RATIO:
+        return None
+    return (f"the generated dances last {gen_s:.1f} s on average, the reference's {ref_s:.1f} s: features averaged "
+            f"over {'fewer' if gen_s < ref_s else 'more'} frames spread {'more' if gen_s < ref_s else 'less'}, "
+            f"which moves FID_k, FID_g and Div; generate dances of the reference's length to compare like with like")
+
+
 def _nanmean(x: np.ndarray) -> float:
     x = np.asarray(x, dtype=np.float64)
     return float(np.mean(x[np.isfinite(x)])) if np.isfinite(x).any() else float("nan")
@@ -259,18 +338,23 @@ def seed_wins(per_seed: list[dict[str, float]], other: list[dict[str, float]]) -
 # ----------------------------------------------------------------------------- the command
 def evaluate(generated: str | Path, reference: str | Path, split: str = "test", generated_split: str = "test",
              floor: bool = True, published_bug: bool = False, progress: bool = True) -> Evaluation:
-    """Evaluate a folder of choreography files (or a dataset's ``generated_split``) against the
-    ``split`` of the reference dataset, and the reference's train split against the same as the floor.
+    """Evaluate a folder of choreography files, one such file, or a dataset's ``generated_split``
+    against the ``split`` of the reference dataset, and the reference's train split against the same
+    as the floor. The result's notes (:func:`sample_notes`, :func:`score_notes`, :func:`length_note`)
+    say where a figure means little; the caller shows them.
 
-    Raises TroupeError for a missing folder, a folder with no ``.npz`` files that is not a dataset,
-    or a reference that is not a dataset in the AIOZ-GDance layout.
+    Raises TroupeError for a missing path, a generated path that is neither a folder nor a ``.npz``
+    file, a folder with no ``.npz`` files that is not a dataset, or a reference that is not a
+    dataset in the AIOZ-GDance layout.
     """
     gen_path, ref_path = Path(generated), Path(reference)
-    for label, path in (("generated folder", gen_path), ("reference dataset", ref_path)):
+    for label, path in (("generated dances", gen_path), ("reference dataset", ref_path)):
         if not path.exists():
             raise TroupeError(f"{label} {path} not found")
-        if not path.is_dir():
-            raise TroupeError(f"{label} {path} is not a folder")
+    if not (gen_path.is_dir() or gen_path.suffix.lower() == ".npz"):
+        raise TroupeError(f"generated dances {gen_path} is neither a folder nor a choreography .npz file")
+    if not ref_path.is_dir():
+        raise TroupeError(f"reference dataset {ref_path} is not a folder")
     if not is_dataset(ref_path):
         raise TroupeError(f"reference {ref_path} has no motions_smpl folder; give a dataset in the AIOZ-GDance layout")
     notes: list[str] = []
@@ -278,7 +362,7 @@ def evaluate(generated: str | Path, reference: str | Path, split: str = "test", 
         gen_groups: Iterable[Group] = dataset_groups(gen_path, generated_split, progress)
         total, gen_desc = len(gen_groups), f"generated ({generated_split} split)"
     else:
-        files = sorted(gen_path.glob("*.npz"))
+        files = sorted(gen_path.glob("*.npz")) if gen_path.is_dir() else [gen_path]
         if not files:
             raise TroupeError(f"no choreography .npz files in {gen_path} (and it is not a dataset folder)")
         gen_groups, total, gen_desc = choreography_groups(files, ref_path, notes), len(files), "generated"
@@ -287,6 +371,10 @@ def evaluate(generated: str | Path, reference: str | Path, split: str = "test", 
                              desc=f"reference ({split} split)", progress=progress)
     gen_feats = set_features(gen_groups, total, published_bug, desc=gen_desc, progress=progress)
     metrics = compare(gen_feats, ref_feats)
+    notes += sample_notes(gen_desc.replace("generated", "generated set", 1), gen_feats)
+    notes += sample_notes(f"reference ({split} split)", ref_feats, generated=False)
+    notes += score_notes("generated set", gen_feats)
+    notes += [n for n in (length_note(gen_feats, ref_feats),) if n]
 
     floor_metrics = None
     if floor and split == "train":
@@ -300,6 +388,7 @@ def evaluate(generated: str | Path, reference: str | Path, split: str = "test", 
             floor_feats = set_features(train, published_bug=published_bug, desc="floor (train split)",
                                        progress=progress)
             floor_metrics = compare(floor_feats, ref_feats)
+            notes += [f"floor: {n}" for n in sample_notes("train split", floor_feats)]
     info = {
         "troupe_version": __version__, "published_bug": published_bug, "fps": ref_feats.fps,
         "generated": {"path": str(gen_path), "split": generated_split if is_dataset(gen_path) else None,
@@ -308,8 +397,6 @@ def evaluate(generated: str | Path, reference: str | Path, split: str = "test", 
                       "dancers": ref_feats.dancers, "frames": ref_feats.frames},
         "floor": None if floor_metrics is None else {"generated": "reference train split", "against": f"{split} split"},
     }
-    for note in notes:
-        log.warning("%s", note)
     return Evaluation(metrics, floor_metrics, info, notes)
 
 

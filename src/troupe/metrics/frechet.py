@@ -25,6 +25,8 @@ MIN_STD = 1e-8
 COV_EPS = 1e-6
 #: Largest imaginary part (relative to the largest real entry) discarded as round-off.
 IMAG_TOL = 1e-3
+#: Fewest samples in a set for a covariance (FID, GMR) or a pairwise distance (Div); fewer give NaN.
+MIN_SAMPLES = 2
 
 
 def normalise_by_reference(reference: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -91,12 +93,14 @@ def fid(generated: np.ndarray, reference: np.ndarray) -> float:
         reference: features (m, c) of the real samples, m >= 2.
 
     Returns:
-        The distance (float >= 0); NaN if either set has fewer than 2 samples.
+        The distance (float >= 0); NaN if either set has fewer than :data:`MIN_SAMPLES` samples.
+        With n <= c samples the covariance has rank at most n - 1 < c: it is singular, and the
+        distance then depends on n as much as on the samples (``troupe.metrics.evaluate`` notes it).
     """
     gen, ref = np.asarray(generated, np.float64), np.asarray(reference, np.float64)
     if gen.ndim != 2 or ref.ndim != 2 or gen.shape[1] != ref.shape[1]:
         raise ValueError(f"features must be (n, c) with the same c, got {gen.shape} and {ref.shape}")
-    if gen.shape[0] < 2 or ref.shape[0] < 2:
+    if gen.shape[0] < MIN_SAMPLES or ref.shape[0] < MIN_SAMPLES:
         return float("nan")
     ref_n, gen_n = normalise_by_reference(ref, gen)
     return frechet_distance(gen_n.mean(axis=0), np.cov(gen_n, rowvar=False),
@@ -116,7 +120,8 @@ def diversity(generated: np.ndarray, reference: np.ndarray) -> float:
     gen, ref = np.asarray(generated, np.float64), np.asarray(reference, np.float64)
     if gen.ndim != 2 or ref.ndim != 2 or gen.shape[1] != ref.shape[1]:
         raise ValueError(f"features must be (n, c) with the same c, got {gen.shape} and {ref.shape}")
-    if gen.shape[0] < 2:
+    if gen.shape[0] < MIN_SAMPLES:
         return float("nan")
     _, gen_n = normalise_by_reference(ref, gen)
     return float(pdist(gen_n).mean())
+
