@@ -130,7 +130,8 @@ def test_sample_notes_by_set_size():
         "covariance has rank at most 49 and the distance reflects how few they are as much as the dances; "
         "73 dancers or more are needed"]
     (gmr,) = sample_notes("reference (test split)", feats(200, 40), generated=False)
-    assert gmr.startswith("GMR means little: the reference (test split) has 40 groups for 72") and "rank at most 39" in gmr
+    assert gmr.startswith("GMR means little: the reference (test split) has 40 groups for 72")
+    assert "rank at most 39" in gmr
     assert sample_notes("reference", feats(1, 1), generated=False) == [
         "FID_k and FID_g left out (-): the reference has 1 dancer of 1 group, and a Frechet distance or a diversity "
         "needs at least 2", "GMR left out (-): the reference has 1 group, and a Frechet distance needs at least 2"]
