@@ -49,3 +49,8 @@ MAX_TRAVEL_SPEED = 3.0
 #: leaving room for the dancer's own travel within the 1.5 m/s that a dancer not told otherwise by
 #: keyframes never exceeds over a second (at 1.0, 64 dancers reached 1.56 m/s: tests/generate/test_keyframes.py).
 FORMATION_SPEED = 0.8
+#: Seconds between ``--formations``' changes when ``--every`` is not given.
+FORMATION_EVERY_S = 8.0
+#: ``--every sections``: about one section change per this many seconds of music
+#: (:func:`troupe.generate.keyframes.section_times`; music under 1.5 times it is one section).
+SECTION_S = 12.0

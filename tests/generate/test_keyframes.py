@@ -12,11 +12,13 @@ from troupe import metrics as M
 from troupe.constants import FORMATION_SPEED, MAX_TRAVEL_SPEED
 from troupe.errors import TroupeError
 from troupe.generate.generator import DanceGenerator
+from troupe.generate.options import GenerateOptions
 from troupe.generate.keyframes import (
     Keyframes,
     facing_degrees,
     follow_paths,
     formation_keyframes,
+    formation_times,
     keyframe_frames,
     load_keyframes,
     parse_keyframes,
@@ -123,6 +125,57 @@ def test_sections_build_formation_changes(gen, song):
     assert times[0] == 0 and 2 <= len(times) <= 5 and all(b > a for a, b in zip(times, times[1:]))
     dance = gen.generate(song, dancers=6, formations=["line", "circle"], every="sections")
     assert dance.num_frames == 24 * 30 and M.tif(dance.joints) == 0
+
+
+def test_formation_times_are_shown_and_misuse_refused_or_warned(song, caplog):
+    """formation_times names each change in one stage line; changes that cannot happen are refused,
+    changes that change nothing are warned about in one line."""
+    from troupe.music.feature_cache import cached_music_features
+
+    feats = cached_music_features(song, fps=30)
+    caplog.set_level("INFO", logger="troupe")
+    times = formation_times(("line", "circle"), "sections", feats.features, 30, 5)
+    assert times == section_times(feats.features, 30) and len(times) >= 2
+    said = [r.getMessage() for r in caplog.records if r.levelname == "INFO"]
+    assert said == ["formations at the music's section changes: " + ", ".join(
+        f"{('line', 'circle')[i % 2]} at {t:.1f} s" for i, t in enumerate(times))]
+    caplog.clear()
+    assert formation_times(("grid",), 10.0, feats.features, 30, 5) == [0.0, 10.0, 20.0]
+    assert [r.getMessage() for r in caplog.records] == [
+        "--formations grid names one formation, so the changes change nothing; name two or more, e.g. --formations "
+        "grid,circle", "formations every 10 s: grid at 0.0 s, grid at 10.0 s, grid at 20.0 s"]
+    caplog.clear()
+    formation_times(("line", "circle"), 8.0, feats.features, 30, 1)
+    assert "with one dancer" in caplog.records[0].getMessage() and caplog.records[0].levelname == "WARNING"
+    caplog.clear()
+    formation_times(("random",), 8.0, feats.features, 30, 4)  # random: a new draw each time
+    assert [r.levelname for r in caplog.records] == ["INFO"]
+    with pytest.raises(TroupeError, match=r"^--formations would change every 30 s, so never in the 24.0-s dance"):
+        GenerateOptions(formations=("line", "circle"), every=30.0).check_changes(len(feats.features) / 30)
+    with pytest.raises(TroupeError, match=r"^--every sections: no section change found in the 10.0-s dance"):
+        formation_times(("line", "circle"), "sections", feats.features[:300], 30, 4)
+
+
+def test_formation_misuse_is_refused_on_the_command_line(song, tmp_path, capsys, monkeypatch):
+    """Options that cannot act: one line, exit 2; known from the options alone, before the model loads."""
+    def no_model(*args, **kwargs):
+        raise AssertionError("the model was loaded")
+
+    base = ["generate", str(song), "--dancers", "3", "--quiet", "--out", str(tmp_path / "x.npz")]
+    with monkeypatch.context() as m:
+        m.setattr(DanceGenerator, "from_checkpoint", no_model)
+        for extra, message in ((["--every", "sections"], "--every sections acts only with --formations"),
+                               (["--formation", "line", "--every", "4"], "--every 4 acts only with --formations"),
+                               (["--formations", "line,circle", "--every", "100", "--duration", "20"],
+                                "never in the 20.0-s dance")):
+            code, _, err = run_cli(base + extra, capsys)
+            assert code == 2 and message in err, (extra, err)
+            assert_one_line_error(err)
+    # known from the music: before the model runs
+    code, _, err = run_cli(base + ["--formations", "line,circle", "--every", "100"], capsys)
+    assert code == 2 and "--formations would change every 100 s, so never in the 24.0-s dance" in err
+    assert_one_line_error(err)
+    assert not (tmp_path / "x.npz").exists()
 
 
 BAD = [

@@ -44,6 +44,8 @@ BAD = [
     ("max_dancers", 0, "--max-dancers must be at least 1, got 0"),
     ("max_seconds", -1.0, "--max-seconds must be a positive number of seconds, got -1.0"),
     ("database", "db.npz", "--database is only for --engine match (the engine is neural)"),
+    ("every", "sections", "--every sections acts only with --formations, the formations to change between"),
+    ("every", 3.0, "--every 3 acts only with --formations"),
 ]
 
 
@@ -58,14 +60,28 @@ def test_a_value_out_of_range_is_one_line_naming_the_flag(field, value, message)
 
 
 def test_good_values_pass_and_the_defaults_are_generates_old_keywords():
-    GenerateOptions(temperature=0, unison=1, every="sections", batch=1, precision="bf16", duration=1800.0)
+    GenerateOptions(temperature=0, unison=1, formations=("line", "grid"), every="sections", batch=1, precision="bf16",
+                    duration=1800.0)
     GenerateOptions(engine="match", database="db.npz", temperature=np.float32(0.5), unison=np.float64(0.9))
     opts = GenerateOptions()
-    assert (opts.seed, opts.batch, opts.every, opts.precision, opts.engine, opts.database) == (
-        0, 32, 8.0, "auto", "neural", None)
+    assert (opts.seed, opts.batch, opts.every, opts.change_every, opts.precision, opts.engine, opts.database) == (
+        0, 32, None, 8.0, "auto", "neural", None)
     assert opts.foot_lock and opts.beat_snap and opts.sway and opts.ground and opts.steps and opts.turns
     assert ENGINES == ("neural", "match") and set(ENGINE_HELP) == set(ENGINES)
     assert FIELDS == {f.name for f in dataclasses.fields(GenerateOptions)} and "on_progress" not in FIELDS
+
+
+@pytest.mark.parametrize("every, duration, message", [
+    (10.0, 10.0, "--formations would change every 10 s, so never in the 10.0-s dance; give --every under 10.0 s, "
+                 "or --formation line to hold one formation"),
+    (None, 5.0, "--formations would change every 8 s (the default of --every), so never in the 5.0-s dance"),
+])
+def test_formations_that_would_never_change_are_refused(every, duration, message):
+    with pytest.raises(TroupeError) as info:
+        GenerateOptions(formations=("line", "circle"), every=every, duration=duration)
+    assert message in str(info.value) and "\n" not in str(info.value)
+    GenerateOptions(formations=("line", "circle"), every=9.9, duration=10.0)  # one change, at 9.9 s
+    GenerateOptions(formations=("line", "circle"), every="sections", duration=10.0)  # the music says (formation_times)
 
 
 def test_options_are_frozen_and_replace_makes_a_new_checked_copy():

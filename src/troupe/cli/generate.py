@@ -166,10 +166,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     from troupe.constants import (
         DECODE_BATCH,
         DEFAULT_UNISON,
+        FORMATION_EVERY_S,
         MAX_DANCERS,
         MAX_MUSIC_SECONDS,
         MAX_SHIFT_S,
         MAX_TEMPERATURE,
+        SECTION_S,
     )
     from troupe.generate.options import ENGINE_HELP, ENGINES
     from troupe.generate.precision import PRECISIONS
@@ -198,8 +200,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help='positions over time: {"keyframes": [{"time": s, "positions": [[x, z], ...]}, ...]}')
     where.add_argument("--formations", type=_formation_list, metavar="NAME,NAME,...",
                        help=f"named formations in turn ({', '.join(FORMATIONS)}), changing --every")
-    p.add_argument("--every", type=_every, default=8.0, metavar="SECONDS|sections",
-                   help="with --formations: change every SECONDS (default 8) or on the music's section changes")
+    p.add_argument("--every", type=_every, metavar="SECONDS|sections",
+                   help=f"with --formations only: change every SECONDS (default {FORMATION_EVERY_S:g}; under the "
+                        f"dance's length) or on the music's section changes (about one per {SECTION_S:g} s, none in "
+                        f"a dance under {1.5 * SECTION_S:g} s); the change times are shown as the dance is made")
     p.add_argument("--no-foot-lock", action="store_true", help="leave sliding feet as the model made them")
     p.add_argument("--no-beat-snap", action="store_true",
                    help=f"keep the model's timing (default: each dancer is re-timed, by at most {MAX_SHIFT_S:g} s, so that "

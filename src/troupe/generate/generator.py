@@ -48,7 +48,7 @@ from troupe.generate.keyframes import (
     follow_facing,
     follow_paths,
     formation_keyframes,
-    section_times,
+    formation_times,
 )
 from troupe.generate.options import GenerateOptions, check_database
 from troupe.generate.precision import resolve_precision
@@ -158,11 +158,9 @@ class DanceGenerator:
             raise TroupeError(f"music longer than {max_seconds:g} s; pass --duration to use part of it "
                               f"or raise the limit with --max-seconds")
         keyframes, start, formation_name = opts.keyframes, opts.start, opts.formation_name
-        if opts.formations:
-            if opts.every == "sections":
-                times = section_times(feats.features[:total], self.cfg.fps)
-            else:
-                times = list(np.arange(0.0, total / self.cfg.fps, float(opts.every)))
+        if opts.formations:  # their changes checked and shown before the model runs
+            opts.check_changes(total / self.cfg.fps)
+            times = formation_times(opts.formations, opts.change_every, feats.features[:total], self.cfg.fps, dancers)
             keyframes = formation_keyframes(list(opts.formations), dancers, times, total / self.cfg.fps)
         if keyframes is not None:
             if keyframes.num_dancers != dancers:

@@ -27,7 +27,9 @@ smoothly), and the capsule pass removes any remaining body overlap.
 :func:`formation_keyframes` builds keyframes from named formations for users who do not
 write JSON: each formation is held, then the group moves to the next one over
 ``transition_s`` with the assignment of dancers to places that minimises the summed squared
-distance (synchronous straight moves under that assignment never cross).
+distance (synchronous straight moves under that assignment never cross). :func:`formation_times` says when
+they change (every so many seconds, or at the music's section changes from :func:`section_times`)
+and refuses or warns where they cannot.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from troupe.constants import FORMATION_SPEED, MAX_TRAVEL_SPEED
+from troupe.constants import FORMATION_SPEED, MAX_TRAVEL_SPEED, SECTION_S
 from troupe.errors import TroupeError
 from troupe.start_positions import FORMATIONS, check_spacing, formation
 
@@ -235,7 +237,7 @@ def formation_keyframes(names: list[str], dancers: int, times: list[float], dura
     return Keyframes(np.asarray(key_t), np.stack(key_p).astype(np.float32), source="--formations")
 
 
-def section_times(features: np.ndarray, fps: int, every_s: float = 12.0) -> list[float]:
+def section_times(features: np.ndarray, fps: int, every_s: float = SECTION_S) -> list[float]:
     """Section changes of the music (s), about one per ``every_s`` seconds.
 
     Agglomerative segmentation (librosa.segment.agglomerative: neighbouring frames merged
@@ -258,6 +260,35 @@ def section_times(features: np.ndarray, fps: int, every_s: float = 12.0) -> list
         return [0.0]
     bounds = librosa.segment.agglomerative(x.T, k)
     return [float(b * block / fps) for b in bounds]
+
+
+def formation_times(names: tuple[str, ...], every: float | str, features: np.ndarray, fps: int,
+                    dancers: int) -> list[float]:
+    """When formations ``names`` (used in turn) change in a dance to music features (T, FEATURE_DIM) at
+    ``fps``: seconds, the first 0, then every ``every`` seconds or, for ``"sections"``, at the music's section
+    changes (:func:`section_times`); logged as one stage line naming each formation.
+
+    Raises TroupeError where the music has no section change; warns (one line) where the changes change
+    nothing (one dancer, or one formation other than random). An ``every`` in seconds that is not shorter
+    than the dance is :meth:`troupe.generate.options.GenerateOptions.check_changes`' to refuse.
+    """
+    dance_s = len(features) / fps
+    if every == "sections":
+        times = section_times(features, fps)
+        if len(times) < 2:
+            raise TroupeError(f"--every sections: no section change found in the {dance_s:.1f}-s dance (they are "
+                              f"looked for about every {SECTION_S:g} s); give --every SECONDS instead")
+        how = "at the music's section changes"
+    else:
+        times = [float(t) for t in np.arange(0.0, dance_s, float(every))]
+        how = f"every {every:g} s"
+    if dancers == 1:
+        log.warning("--formations with one dancer: every formation is the same spot, so the changes change nothing")
+    elif len(set(names)) == 1 and names[0] != "random":
+        log.warning("--formations %s names one formation, so the changes change nothing; name two or more, "
+                    "e.g. --formations %s,circle", names[0], names[0] if names[0] != "circle" else "line")
+    log.info("formations %s: %s", how, ", ".join(f"{names[i % len(names)]} at {t:.1f} s" for i, t in enumerate(times)))
+    return times
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:

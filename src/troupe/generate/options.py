@@ -19,7 +19,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+from troupe.constants import (
+    DECODE_BATCH,
+    DEFAULT_UNISON,
+    FORMATION_EVERY_S,
+    MAX_DANCERS,
+    MAX_MUSIC_SECONDS,
+    MAX_TEMPERATURE,
+)
 from troupe.errors import TroupeError
 from troupe.generate.precision import PRECISIONS
 
@@ -77,8 +84,9 @@ class GenerateOptions:
     positions are the start positions."""
     formations: tuple[str, ...] | None = None
     """Named formations in turn, changing every ``every`` seconds (builds the keyframes)."""
-    every: float | str = 8.0
-    """With ``formations``: seconds between changes (> 0), or ``"sections"`` for the music's section changes."""
+    every: float | str | None = None
+    """With ``formations`` only: seconds between changes (> 0), or ``"sections"`` for the music's section
+    changes; None: every :data:`troupe.constants.FORMATION_EVERY_S` seconds (:attr:`change_every`)."""
     precision: str = "auto"
     """The model's arithmetic, one of :data:`troupe.generate.precision.PRECISIONS`: "fp32", "bf16" (matrix
     products in bfloat16), or "auto": bf16 where the CPU has it natively
@@ -138,12 +146,34 @@ class GenerateOptions:
             raise TroupeError(f"--batch must be at least 1, got {self.batch}")
         if self.precision not in PRECISIONS:
             raise TroupeError(f"--precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
-        if not (self.every == "sections" or (_real(self.every) and self.every > 0)):
+        if not (self.every is None or self.every == "sections" or (_real(self.every) and self.every > 0)):
             raise TroupeError(f"--every must be a positive number of seconds or 'sections', got {self.every!r}")
+        if self.every is not None and not self.formations:
+            every = self.every if self.every == "sections" else f"{self.every:g}"
+            raise TroupeError(f"--every {every} acts only with --formations, the formations to change between "
+                              "(e.g. --formations line,circle)")
+        if self.formations and self.duration is not None:
+            self.check_changes(self.duration)
         if not (_real(self.temperature) and 0 <= self.temperature <= MAX_TEMPERATURE):
             raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {self.temperature}")
         if not (isinstance(self.unison, numbers.Real) and 0 <= self.unison <= 1):
             raise TroupeError(f"--unison must be between 0 and 1, got {self.unison}")
+
+    @property
+    def change_every(self) -> float | str:
+        """Seconds between ``formations``' changes, or ``"sections"`` (``every``, else its default)."""
+        return FORMATION_EVERY_S if self.every is None else self.every
+
+    def check_changes(self, dance_s: float) -> None:
+        """Raise :class:`~troupe.errors.TroupeError` where ``formations`` changing every so many seconds
+        (:attr:`change_every`, the first change at that time) would never change in a dance of ``dance_s``
+        seconds. ``"sections"`` is checked on the music (``troupe.generate.keyframes.formation_times``)."""
+        every = self.change_every
+        if self.formations and every != "sections" and every >= dance_s:
+            default = " (the default of --every)" if self.every is None else ""
+            raise TroupeError(f"--formations would change every {every:g} s{default}, so never in the {dance_s:.1f}-s "
+                              f"dance; give --every under {dance_s:.1f} s, or --formation {self.formations[0]} "
+                              "to hold one formation")
 
     def replace(self, **fields) -> GenerateOptions:
         """A copy with ``fields`` (names of this class's fields) changed, checked again; TypeError names a
