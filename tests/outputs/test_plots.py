@@ -128,6 +128,40 @@ def test_cli_plot_beats_on_a_dataset_group_and_a_file(tmp_path, small_dataset, c
                  "--out", str(tmp_path / "d.png")]) == 2
 
 
+def test_beat_plot_marks_the_section_changes():
+    joints = np.repeat(skeleton.rest_joints()[None, None], 4 * FPS, axis=1)
+    fig = plots.beat_alignment_figure(joints, FPS, np.array([15, 45]), start_s=1.0, sections=[0.5, 2.0, 4.5, 9.0])
+    ax = fig.axes[0]
+    solid = [line.get_xdata()[0] for line in ax.get_lines() if line.get_label().startswith("section change")
+             or (line.get_color() == "#2ca02c")]
+    assert solid == [2.0, 4.5]  # those inside the plot's 1..5 s
+    assert ax.get_title().endswith(", 2 section changes") and "4.5 s" in [t.get_text() for t in ax.texts]
+    bare = plots.beat_alignment_figure(joints, FPS, np.array([15]))
+    assert "section" not in bare.axes[0].get_title()
+
+
+def test_cli_plot_beats_passes_the_sections_of_generate(tmp_path, monkeypatch):
+    """plot beats marks the section changes that generate --every sections finds for the whole dance."""
+    from troupe.generate.keyframes import section_times
+    from troupe.music.feature_cache import cached_music_features
+    from troupe.outputs.choreography import file_sha256
+    from troupe.synth import music_synth
+
+    song = tmp_path / "song.wav"
+    music_synth.write_wav(music_synth.synthesize("latin", 24.0, seed=1), song)
+    rest = np.zeros((2, 24 * FPS, 72), np.float32)
+    npz = Choreography.from_smpl(rest, np.zeros((2, 24 * FPS, 3), np.float32), FPS, music=str(song),
+                                 music_sha256=file_sha256(song)).save(tmp_path / "d.npz")
+    expected = section_times(cached_music_features(song, fps=FPS).features, FPS)[1:]
+    assert expected
+    seen = []
+    figure = plots.beat_alignment_figure
+    monkeypatch.setattr(plots, "beat_alignment_figure", lambda *a, **k: seen.append(k["sections"]) or figure(*a, **k))
+    for window in ([], ["--from", "5", "--duration", "10"]):
+        assert main(["plot", "beats", str(npz), *window, "--out", str(tmp_path / f"{len(window)}.png")]) == 0
+    assert seen == [expected, expected]  # a window shows the whole dance's sections, not its own
+
+
 def test_plot_phase_of_a_trained_model(small_dataset, tiny_checkpoint, tmp_path, capsys):
     from troupe.cli.main import main
 

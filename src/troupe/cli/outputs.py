@@ -199,6 +199,7 @@ def cmd_plot_curves(args: argparse.Namespace) -> None:
 
 
 def cmd_plot_beats(args: argparse.Namespace) -> None:
+    from troupe.generate.keyframes import section_times
     from troupe.music.feature_cache import cached_music_features
     from troupe.outputs import plots
 
@@ -214,8 +215,12 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
             raise TroupeError(f"--dancer must be in 0..{chor.num_dancers - 1}, got {args.dancer}")
         joints = joints[args.dancer : args.dancer + 1]
     first = int(round(start * chor.fps))  # the window's beats, counted from its first frame
-    beats = cached_music_features(music, fps=chor.fps).beat_frames - first
-    fig = plots.beat_alignment_figure(joints, chor.fps, beats, args.title, start_s=start)
+    feats = cached_music_features(music, fps=chor.fps)
+    beats = feats.beat_frames - first
+    # the sections --every sections finds for the whole dance (from the music's start), not for the window
+    whole = load_dance(args.input, args.sequence, args.split)[0] if start or args.duration else chor
+    sections = section_times(feats.features[:whole.num_frames], chor.fps)[1:]
+    fig = plots.beat_alignment_figure(joints, chor.fps, beats, args.title, start_s=start, sections=sections)
     print(f"wrote {plots.save_png(fig, args.out, args.overwrite)} ({name}, {joints.shape[0]} dancers)")
 
 
@@ -274,7 +279,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     curves.add_argument("run_dir", metavar="RUN_DIR", help="folder searched for **/metrics.csv (Lightning CSVLogger)")
     curves.add_argument("--metrics", nargs="+", metavar="NAME", help="columns to plot (default: all)")
     curves.add_argument("--log-y", action="store_true", help="logarithmic value axis (for positive metrics)")
-    beats = plot_sub.add_parser("beats", help="joint speed with motion beats against the music's beats")
+    beats = plot_sub.add_parser("beats", help="joint speed with motion beats against the music's beats and "
+                                             "section changes")
     _add_input(beats)
     beats.add_argument("--music", help="the music (default: the dance's own, if known)")
     beats.add_argument("--dancer", type=int, help="one dancer's index (default: the mean over all dancers)")

@@ -256,10 +256,11 @@ def motion_beats(speed: np.ndarray) -> np.ndarray:
 
 
 def beat_alignment_figure(joints: np.ndarray, fps: int, music_beats: np.ndarray, title: str | None = None,
-                          start_s: float = 0.0) -> Figure:
+                          start_s: float = 0.0, sections: np.ndarray | None = None) -> Figure:
     """Joint speed over time with motion beats (its local minima) and the music's beats
     ``music_beats`` (frame indices of ``joints``) as vertical lines; the time axis starts at ``start_s``
-    (where frame 0 is in the music)."""
+    (where frame 0 is in the music). ``sections``: the music's section changes (s in the music, those
+    ``--every sections`` changes formation at) drawn as solid lines where they fall in the plot."""
     speed = joint_speed(joints, fps)
     beats = motion_beats(speed)
     t = start_s + np.arange(len(speed)) / fps
@@ -271,13 +272,21 @@ def beat_alignment_figure(joints: np.ndarray, fps: int, music_beats: np.ndarray,
     for k, b in enumerate(music_beats):
         ax.axvline(start_s + b / fps, color="#9a948a", lw=0.9, ls="--", label="music beat" if k == 0 else None,
                    zorder=1)
+    changes = np.asarray(sections if sections is not None else [], dtype=np.float64)
+    changes = changes[(changes > start_s) & (changes < start_s + seconds)]
+    for k, c in enumerate(changes):
+        ax.axvline(c, color="#2ca02c", lw=2.0, label="section change (--every sections)" if k == 0 else None,
+                   zorder=1.5)
+        ax.annotate(f"{c:.1f} s", (c, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -10),
+                    textcoords="offset points", fontsize=8, color="#2ca02c")
     ax.plot(t, speed, color="#1f77b4", lw=1.4, label="mean joint speed", zorder=2)
     ax.plot(start_s + beats / fps, speed[beats], "o", color="#d62728", ms=4, label="motion beat (speed minimum)",
             zorder=3)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("joint speed (m/s)")
     ax.set_xlim(start_s, start_s + max(seconds, 1.0 / fps))
-    ax.set_title(title or f"Beat alignment: {len(beats)} motion beats, {len(music_beats)} music beats")
+    ax.set_title(title or f"Beat alignment: {len(beats)} motion beats, {len(music_beats)} music beats"
+                 + (f", {len(changes)} section change{'s' if len(changes) > 1 else ''}" if len(changes) else ""))
     ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
