@@ -49,3 +49,11 @@ MAX_TRAVEL_SPEED = 3.0
 #: leaving room for the dancer's own travel within the 1.5 m/s that a dancer not told otherwise by
 #: keyframes never exceeds over a second (at 1.0, 64 dancers reached 1.56 m/s: tests/generate/test_keyframes.py).
 FORMATION_SPEED = 0.8
+
+#: The largest random seed accepted (every command's ``--seed``, the web form's): seeds are 0 to
+#: 2**32 - 1, what numpy's and torch's generators all take.
+MAX_SEED = 2**32 - 1
+
+#: The largest video side (pixels) ``troupe render --width / --height`` accepts: one frame is
+#: width x height x 4 bytes in memory (64 MB at 4096 x 4096).
+MAX_VIDEO_SIDE = 4096

@@ -74,7 +74,9 @@ def test_argument_errors_exit_2(capsys):
 
 @pytest.mark.parametrize("value", ["1.5", "-0.2", "nan", "all"])
 def test_generate_refuses_a_unison_outside_zero_to_one(capsys, value):
-    with pytest.raises(SystemExit) as info:
-        main(["generate", "song.wav", "--dancers", "2", "--out", "x.npz", "--unison", value])
+    try:  # not a number: argparse's usage error; out of range: the options' own check, both before any file is read
+        code = main(["generate", "song.wav", "--dancers", "2", "--out", "x.npz", "--unison", value])
+    except SystemExit as info:
+        code = info.code
     err = capsys.readouterr().err
-    assert info.value.code == 2 and "argument --unison" in err.splitlines()[-1]
+    assert code == 2 and "--unison" in err.splitlines()[-1]

@@ -24,8 +24,9 @@ def _usage_error(argv, capsys) -> str:
 
 
 @pytest.mark.parametrize("argv, expect", [
-    (["generate", "X", "--dancers", "0", "--out", "x.npz"], "argument --dancers: must be at least 1, got 0"),
-    (["generate", "X", "--dancers", "-3", "--out", "x.npz"], "argument --dancers: must be at least 1, got -3"),
+    (["generate", "X", "--dancers", "two", "--out", "x.npz"], "argument --dancers: expected a whole number"),
+    (["generate", "X", "--dancers", "2", "--out", "x.npz", "--seed", "-1"],
+     "argument --seed: must be between 0 and 4294967295, got -1"),
     (["generate", "X", "--dancers", "2.5", "--out", "x.npz"], "argument --dancers: expected a whole number"),
     (["generate", "X", "--dancers", "2", "--out", "x.npz", "--duration", "0"], "argument --duration"),
     (["generate", "X", "--dancers", "2", "--out", "x.npz", "--duration", "-5"], "argument --duration"),
@@ -135,8 +136,8 @@ def wav(tmp_path):
     import numpy as np
     import soundfile as sf
 
-    path = tmp_path / "song.wav"
-    sf.write(path, np.zeros(8000, np.float32), 8000)
+    path = tmp_path / "song.wav"  # audible and long enough: the command reads it before the model loads
+    sf.write(path, 0.5 * np.sin(np.arange(12000, dtype=np.float32) * 0.3), 8000)
     return path
 
 

@@ -92,10 +92,9 @@ def test_generate_announces_each_stage(song, tmp_path, caplog):
 
 
 def test_generate_refuses_other_suffixes_before_any_work(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["generate", "/no/such/song.wav", "--dancers", "2", "--out", "dance.mp3"])
+    code = main(["generate", "/no/such/song.wav", "--dancers", "2", "--out", "dance.mp3"])
     err = capsys.readouterr().err
-    assert info.value.code == 2 and "must end in .npz, .mp4, .html, .glb, .bvh, got 'dance.mp3'" in err
+    assert code == 2 and "dance.mp3: unknown suffix .mp3; give a name ending in one of .npz, .mp4, .html, .glb, .bvh" in err
     assert_one_line_error(err)
 
 
@@ -190,6 +189,7 @@ def test_from_past_the_end_is_one_line(dance, tmp_path, capsys, command, extra, 
     path, _ = dance
     out = tmp_path / name
     code, _, err = run_cli([*command, str(path), *extra, "--out", str(out), "--from", "3"], capsys)
-    assert code == 2 and "--from 3 s is past the end of the dance (3.00 s)" in err
+    assert code == 2 and "--from 3 s is after the dance's last frame (2.967 s; --from picks the nearest of its 90 frames at 30 fps); " \
+        "give at most 2.96" in err
     assert_one_line_error(err)
     assert not out.exists()

@@ -196,7 +196,7 @@ BAD_REQUESTS = [
     ("bad start file", {"builtin": "house", "dancers": 2}, {"start": ("s.json", b"[[0, 0], [NaN, 1]]")}, 400,
      "start"),
     ("keyframes for other dancers", {"builtin": "house", "dancers": 3},
-     {"keyframes": ("k.json", b'{"keyframes": [{"time": 0, "positions": [[0, 0]]}]}')}, 400, "lists 1 dancers"),
+     {"keyframes": ("k.json", b'{"keyframes": [{"time": 0, "positions": [[0, 0]]}]}')}, 400, "lists 1 dancers but Dancers is 3"),
 ]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from troupe.cli.main import positive_int, seconds
+from troupe.cli.main import positive_int, seconds, seed
 
 RIG_CHOICES = "auto|cmu|mixamo|generic|smpl|FILE.json"
 
@@ -33,6 +33,9 @@ def tempo_change(text: str) -> float:
 
 
 def cmd_data_synth(args: argparse.Namespace) -> None:
+    from troupe.fileio import check_output_folder
+
+    check_output_folder(args.out, args.overwrite)  # before the imports: they take seconds
     from troupe.synth.dataset import SynthConfig, write_dataset
 
     cfg = SynthConfig(groups=args.groups, seed=args.seed, duration_s=args.duration,
@@ -54,15 +57,13 @@ def cmd_data_build(args: argparse.Namespace) -> None:
 def cmd_data_index(args: argparse.Namespace) -> None:
     import logging
 
-    from troupe.data.gdance import load_split
-    from troupe.errors import TroupeError
     from troupe.fileio import check_output_path
+
+    check_output_path(args.out, overwrite=args.overwrite, suffixes=(".npz",))  # before torch loads
+    from troupe.data.gdance import load_split
     from troupe.generate.motion_db import build_database
     from troupe.train.checkpoint import load_checkpoint, shipped_checkpoint
 
-    if not args.out.lower().endswith(".npz"):
-        raise TroupeError(f"--out must end in .npz, got {args.out!r}")
-    check_output_path(args.out, overwrite=args.overwrite)
     ckpt = args.checkpoint or str(shipped_checkpoint())
     model, _, _ = load_checkpoint(ckpt)
     logging.getLogger(__name__).info("reading the %s split of %s", args.split, args.dataset)
@@ -82,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     synth = data_sub.add_parser("synth", help="write a synthetic group-dance dataset in the AIOZ-GDance layout")
     synth.add_argument("--out", required=True, help="dataset folder to create")
     synth.add_argument("--groups", type=positive_int, default=100, help="number of groups (default 100)")
-    synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    synth.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     synth.add_argument("--duration", type=seconds, default=20.0, help="seconds per group (default 20)")
     synth.add_argument("--min-dancers", type=positive_int, default=2, help="fewest dancers per group (default 2)")
     synth.add_argument("--max-dancers", type=positive_int, default=8, help="most dancers per group (default 8)")
@@ -100,7 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--dancers", type=dancer_range, default=(2, 5), metavar="LO-HI",
                        help="dancers per group, N or LO-HI (default 2-5)")
     build.add_argument("--groups", type=positive_int, default=50, help="number of groups (default 50)")
-    build.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    build.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     build.add_argument("--max-tempo-change", type=tempo_change, default=0.15, metavar="FRACTION",
                        help="largest local speed-up or slow-down of a clip (default 0.15)")
     build.add_argument("--rig", default="auto", metavar=RIG_CHOICES,

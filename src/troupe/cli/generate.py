@@ -8,7 +8,7 @@ import logging
 import time
 from pathlib import Path
 
-from troupe.cli.main import non_negative_float, positive_int, seconds, unit_fraction
+from troupe.cli.main import number, positive_int, seconds, seed, whole_number
 
 log = logging.getLogger(__name__)
 
@@ -17,15 +17,9 @@ OUT_KINDS: dict[str, str] = {".npz": "choreography", ".mp4": "video with the mus
                              ".glb": "glTF", ".bvh": "BVH, one file per dancer"}
 
 
-def _out_file(text: str) -> str:
-    """argparse type of ``generate --out``: a name ending in one of :data:`OUT_KINDS`."""
-    if Path(text).suffix.lower() not in OUT_KINDS:
-        raise argparse.ArgumentTypeError(f"must end in {', '.join(OUT_KINDS)}, got {text!r}")
-    return text
-
-
 def output_files(out: str | Path, dancers: int, keep_npz: bool = False) -> list[Path]:
-    """Every file that :func:`write_dance` writes for ``out`` (checked before the dance is made)."""
+    """Every file that :func:`write_dance` writes for ``out`` (checked by :func:`check_outputs` before the dance
+    is made)."""
     out = Path(out)
     files = [out]
     if out.suffix.lower() == ".bvh":
@@ -35,6 +29,16 @@ def output_files(out: str | Path, dancers: int, keep_npz: bool = False) -> list[
     if keep_npz and out.suffix.lower() != ".npz":
         files.append(out.with_suffix(".npz"))
     return files
+
+
+def check_outputs(out: str | Path, dancers: int, keep_npz: bool = False, overwrite: bool = False) -> None:
+    """Refuse, before any work, an ``out`` whose suffix is none of :data:`OUT_KINDS` or any of whose
+    :func:`output_files` cannot be written (:func:`troupe.fileio.check_output_path`)."""
+    from troupe.fileio import check_output_path
+
+    check_output_path(out, overwrite=True, suffixes=tuple(OUT_KINDS))  # the suffix first: it names the files
+    for path in output_files(out, dancers, keep_npz):
+        check_output_path(path, overwrite=overwrite)
 
 
 def write_dance(dance, out: str | Path, music: Path | None, *, keep_npz: bool = False, overwrite: bool = False,
@@ -84,14 +88,13 @@ def generate_options(args: argparse.Namespace):
 
 
 def cmd_generate(args: argparse.Namespace) -> None:
-    from troupe.fileio import check_output_path
-    from troupe.generate.options import check_database
+    from troupe.generate.options import check_dancers, check_database
     from troupe.start_positions import load_start_file
 
-    opts = generate_options(args)
-    for path in output_files(args.out, args.dancers, args.keep_npz):  # fail before the long work, not after
-        check_output_path(path, overwrite=args.overwrite)
-    from troupe.music.audio import check_audio_path
+    opts = generate_options(args)  # every limit of the flags, in one wording, before any file is read
+    check_dancers(args.dancers, opts.max_dancers)
+    check_outputs(args.out, args.dancers, args.keep_npz, args.overwrite)  # fail before the long work, not after
+    from troupe.music.audio import check_audio_path, check_music_file
 
     check_audio_path(args.music)
     if opts.database is not None:
@@ -103,6 +106,7 @@ def cmd_generate(args: argparse.Namespace) -> None:
 
         keys = load_keyframes(args.keyframes, args.dancers)
     opts = opts.replace(start=start, keyframes=keys)
+    check_music_file(args.music, opts.duration, opts.max_seconds)  # not audio, too short, silent: before the model
     t0 = time.perf_counter()
     log.info("loading the model %s", Path(args.checkpoint).name if args.checkpoint else "(the shipped one)")
     from troupe.generate.generator import DanceGenerator
@@ -119,16 +123,21 @@ def cmd_generate(args: argparse.Namespace) -> None:
 def cmd_demo(args: argparse.Namespace) -> None:
     from troupe.constants import MAX_MUSIC_SECONDS
     from troupe.errors import TroupeError
-    from troupe.fileio import check_output_path
+    from troupe.fileio import check_can_create, check_output_path
+    from troupe.generate.options import GenerateOptions, check_dancers
     from troupe.synth import music_synth
 
     if args.duration > MAX_MUSIC_SECONDS:
         raise TroupeError(f"--duration must be at most {MAX_MUSIC_SECONDS:g} s, got {args.duration:g}")
+    opts = GenerateOptions(seed=args.seed, engine=args.engine, progress=not args.quiet)
+    check_dancers(args.dancers, opts.max_dancers, raise_with=None)
     out = Path(args.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     song, video = out / "demo_song.wav", out / "demo.mp4"
-    for path in (song, *output_files(video, args.dancers, keep_npz=True)):
-        check_output_path(path, overwrite=args.overwrite)
+    check_can_create(song, parents=True)  # the folder is made if missing: its nearest existing parent takes files
+    if out.is_dir():
+        for path in (song, *output_files(video, args.dancers, keep_npz=True)):
+            check_output_path(path, overwrite=args.overwrite)
+    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
         track = music_synth.synthesize(args.style, args.duration, seed=args.seed)
@@ -139,8 +148,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
     log.info("loading the model %s", Path(args.checkpoint).name if args.checkpoint else "(the shipped one)")
     from troupe.generate.generator import DanceGenerator
 
-    dance = DanceGenerator.from_checkpoint(args.checkpoint).generate(song, dancers=args.dancers, seed=args.seed,
-                                                                     progress=not args.quiet, engine=args.engine)
+    dance = DanceGenerator.from_checkpoint(args.checkpoint).generate(song, dancers=args.dancers, options=opts)
     write_dance(dance, video, song, keep_npz=True, overwrite=args.overwrite, progress=not args.quiet,
                 title=f"troupe: {args.dancers} dancers, {track.style}")
     print(f"wrote {video} and {video.with_suffix('.npz')} in {time.perf_counter() - t0:.0f} s")
@@ -168,6 +176,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         DEFAULT_UNISON,
         MAX_DANCERS,
         MAX_MUSIC_SECONDS,
+        MAX_SEED,
         MAX_SHIFT_S,
         MAX_TEMPERATURE,
     )
@@ -180,15 +189,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("generate", help="generate a group dance for a music file")
     p.add_argument("music", metavar="MUSIC", help="audio file (wav, mp3, ogg, flac)")
-    p.add_argument("--dancers", type=positive_int, required=True, help="number of dancers")
-    p.add_argument("--out", required=True, type=_out_file, metavar="OUT.{npz,mp4,html,glb,bvh}",
+    p.add_argument("--dancers", type=whole_number, required=True,
+                   help=f"number of dancers, 1 to --max-dancers (default {MAX_DANCERS})")
+    p.add_argument("--out", required=True, metavar="OUT.{npz,mp4,html,glb,bvh}",
                    help="what to write, by its suffix: .npz the choreography (what render, view, export and evaluate "
                         "read); .mp4 a video with the music; .html a page that plays it in 3D with the music; .glb "
                         "glTF; .bvh one BVH file per dancer (OUT_00.bvh, ...)")
     p.add_argument("--keep-npz", action="store_true",
                    help="with .mp4, .html, .glb or .bvh: also write the choreography .npz beside it (same stem)")
     p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
-    p.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same dance")
+    p.add_argument("--seed", type=seed, default=0,
+                   help=f"random seed, 0 to {MAX_SEED}; the same seed gives the same dance")
     p.add_argument("--duration", type=seconds, help="seconds of music to dance to (default: all)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--formation", choices=FORMATIONS,
@@ -220,11 +231,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keep the decoder's own heading (default, with a checkpoint that has a turn plan: the "
                         "dancers turn along headings drawn phrase by phrase from the turns of its training data); "
                         "--engine neural only")
-    p.add_argument("--temperature", type=non_negative_float, default=1.0, metavar="T",
+    p.add_argument("--temperature", type=number, default=1.0, metavar="T",
                    help=f"spread of the dancers' sampled styles around the music's mean dance, as a multiple of "
                         f"the model's own (default 1; 0: every dancer the mean dance; above 1, at most "
                         f"{MAX_TEMPERATURE:g}: more varied)")
-    p.add_argument("--unison", type=unit_fraction, default=DEFAULT_UNISON, metavar="U",
+    p.add_argument("--unison", type=number, default=DEFAULT_UNISON, metavar="U",
                    help=f"how much of their sampled style the dancers share: the correlation between two "
                         f"dancers' draws (default {DEFAULT_UNISON:g}: independent dancers, the paper's sampling; "
                         f"0.9: as alike as the training groups; 1: the whole group one style)")
@@ -248,10 +259,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     d = sub.add_parser("demo", help="built-in track -> generated group dance -> video with the music")
     d.add_argument("--out-dir", default="out", help="folder for demo_song.wav, demo.npz, demo.mp4 (default out)")
-    d.add_argument("--dancers", type=positive_int, default=8, help="number of dancers (default 8)")
+    d.add_argument("--dancers", type=whole_number, default=8, help="number of dancers (default 8)")
     d.add_argument("--duration", type=seconds, default=20.0, help="seconds of music (default 20)")
     d.add_argument("--style", default="house", choices=STYLES, help="style of the built-in track (default house)")
-    d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    d.add_argument("--seed", type=seed, default=0, help=f"random seed, 0 to {MAX_SEED} (default 0)")
     d.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
     d.add_argument("--engine", choices=ENGINES, default=ENGINES[0], help=engine_help)
     d.add_argument("--overwrite", action="store_true", help="replace the demo's earlier outputs")

@@ -25,16 +25,33 @@ COMMAND_MODULES: tuple[str, ...] = ("troupe.cli.generate", "troupe.cli.data", "t
 
 def positive_int(text: str) -> int:
     """argparse type: a whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    value = whole_number(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
 
 
-def _finite_float(text: str) -> float:
+def whole_number(text: str) -> int:
+    """argparse type: any whole number; its range is checked where the value is used
+    (:func:`troupe.generate.options.check_between`), in one wording for either end."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+
+
+def seed(text: str) -> int:
+    """argparse type: a random seed, a whole number from 0 to :data:`troupe.constants.MAX_SEED`."""
+    from troupe.constants import MAX_SEED
+
+    value = whole_number(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be between 0 and {MAX_SEED}, got {value}")
+    return value
+
+
+def number(text: str) -> float:
+    """argparse type: a finite number; its range is checked where the value is used, as :func:`whole_number`."""
     try:
         value = float(text)
     except ValueError:
@@ -44,9 +61,10 @@ def _finite_float(text: str) -> float:
     return value
 
 
+
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    value = _finite_float(text)
+    value = number(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
     return value
@@ -54,7 +72,7 @@ def positive_float(text: str) -> float:
 
 def unit_fraction(text: str) -> float:
     """argparse type: a finite number in [0, 1]."""
-    value = _finite_float(text)
+    value = number(text)
     if not 0 <= value <= 1:
         raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
     return value
@@ -62,7 +80,7 @@ def unit_fraction(text: str) -> float:
 
 def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0."""
-    value = _finite_float(text)
+    value = number(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
     return value

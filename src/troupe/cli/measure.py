@@ -12,10 +12,11 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     import json
 
     from troupe.fileio import atomic_path, check_output_path
-    from troupe.metrics.evaluate import evaluate, format_table, to_json
 
     if args.out:
-        check_output_path(args.out, overwrite=args.overwrite)
+        check_output_path(args.out, overwrite=args.overwrite, suffixes=(".json",))
+    from troupe.metrics.evaluate import evaluate, format_table, to_json
+
     result = evaluate(args.generated, args.reference, split=args.split, generated_split=args.generated_split,
                       floor=not args.no_floor, published_bug=args.published_bug, progress=not args.quiet)
     print(format_table(result))
@@ -26,11 +27,14 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
+    import logging
+
     from troupe.fileio import check_output_path
-    from troupe.generate.bench import run, write_json
 
     if args.out:
-        check_output_path(args.out, overwrite=args.overwrite)
+        check_output_path(args.out, overwrite=args.overwrite, suffixes=(".json",))
+    from troupe.generate.bench import run, write_json
+
     model = None
     if args.preset:
         import torch
@@ -41,7 +45,15 @@ def cmd_bench(args: argparse.Namespace) -> None:
         torch.manual_seed(0)
         model = PDVAE(preset(args.preset).model)
     precisions = ("fp32", "bf16") if args.precision == "both" else (args.precision,)
-    result = run(args.checkpoint, tuple(args.dancers), args.seconds, precisions, model=model)
+    log = logging.getLogger("troupe.generate")  # each timed generation's stage lines: one line says it all
+    logging.getLogger(__name__).info("measuring the matmul peaks, then timing generation (%s; %s dancers x %g s)",
+                                     ", ".join(precisions), ", ".join(map(str, args.dancers)), args.seconds)
+    level = log.level
+    log.setLevel(logging.WARNING)
+    try:
+        result = run(args.checkpoint, tuple(args.dancers), args.seconds, precisions, model=model)
+    finally:
+        log.setLevel(level)
     peaks = ", ".join(f"{k} {v} GFLOP/s" for k, v in result["matmul_peak_gflops"].items())
     sustained = ", ".join(f"{k} {v}" for k, v in result["matmul_sustained_gflops"].items())
     print(f"matmul peak on this machine: {peaks} (best single product); sustained over 2 s: {sustained}")
@@ -76,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("bench", help="generation speed on this machine against its matmul peak")
-    p.add_argument("--out", help="JSON file to write")
+    p.add_argument("--out", metavar="BENCH.json", help="JSON file to write")
     p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
     p.add_argument("--dancers", nargs="+", type=positive_int, default=[1, 10, 100], help="dancer counts")
     p.add_argument("--seconds", type=seconds, default=10.0, help="seconds of music per run (default 10)")
@@ -85,4 +97,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", choices=("tiny", "paper"),
                    help="time this preset with random weights instead of a checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an existing JSON file")
+    p.add_argument("--quiet", action="store_true", help="only the results: no line before the timings")
     p.set_defaults(func=cmd_bench)

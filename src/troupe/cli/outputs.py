@@ -9,9 +9,10 @@ or the first sequence of ``--split``).
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from troupe.cli.main import non_negative_float, positive_int, seconds
+from troupe.cli.main import non_negative_float, seconds, whole_number
 from troupe.errors import TroupeError
 
 
@@ -60,9 +61,12 @@ def load_window(args: argparse.Namespace):
     [from, from + duration), in whole frames -> (Choreography, music Path or None, display name, the
     window's start in seconds: where its frame 0 is in the music)."""
     chor, music, name = load_dance(args.input, args.sequence, args.split)
-    start = int(round(args.start * chor.fps))
+    start = int(round(args.start * chor.fps))  # the frame nearest --from: frame k is shown at k / fps s
     if start >= chor.num_frames:
-        raise TroupeError(f"--from {args.start:g} s is past the end of the dance ({chor.num_frames / chor.fps:.2f} s)")
+        last = chor.num_frames - 1
+        raise TroupeError(f"--from {args.start:g} s is after the dance's last frame ({last / chor.fps:.3f} s; --from "
+                          f"picks the nearest of its {chor.num_frames} frames at {chor.fps} fps); give at most "
+                          f"{math.floor(last / chor.fps * 100) / 100:g}")
     stop = start + max(1, int(round(args.duration * chor.fps))) if args.duration else chor.num_frames
     if start > 0 or stop < chor.num_frames:
         window = slice(start, stop)
@@ -86,8 +90,11 @@ def _add_input(p: argparse.ArgumentParser) -> None:
 
 # ----------------------------------------------------------------------------- render / view
 def cmd_render(args: argparse.Namespace) -> None:
-    from troupe.outputs.render import render_video
+    from troupe.fileio import check_output_path
+    from troupe.outputs.render import VIDEO_SUFFIXES, check_video_size, render_video
 
+    check_output_path(args.out, args.overwrite, suffixes=VIDEO_SUFFIXES)  # before the dance is read
+    check_video_size(args.width, args.height)
     chor, music, _, start = load_window(args)
     joints = chor.joints
     music = _music_choice(args, music)
@@ -99,8 +106,10 @@ def cmd_render(args: argparse.Namespace) -> None:
 
 
 def cmd_view(args: argparse.Namespace) -> None:
-    from troupe.outputs.viewer import write_viewer
+    from troupe.fileio import check_output_path
+    from troupe.outputs.viewer import PAGE_SUFFIXES, write_viewer
 
+    check_output_path(args.out, args.overwrite, suffixes=PAGE_SUFFIXES)  # before the dance is read
     chor, music, name, start = load_window(args)
     joints = chor.joints
     music = _music_choice(args, music)
@@ -112,8 +121,9 @@ def cmd_view(args: argparse.Namespace) -> None:
 
 # ----------------------------------------------------------------------------- export
 def cmd_export(args: argparse.Namespace) -> None:
-    from troupe.outputs.export import export
+    from troupe.outputs.export import check_export_path, export
 
+    check_export_path(args.format, args.out, one_file=args.one_file, overwrite=args.overwrite)
     chor, _, _, _ = load_window(args)
     paths = export(chor, args.format, args.out, overwrite=args.overwrite, one_file=args.one_file,
                    units=args.units or "cm")
@@ -171,9 +181,18 @@ def _model_phase(root: Path, checkpoint: str, split: str):
     return features, labels
 
 
+def _check_image(args: argparse.Namespace) -> None:
+    """Refuse a plot's ``--out`` before the figure's work (a model's phase features can take minutes)."""
+    from troupe.fileio import check_output_path
+    from troupe.outputs.plots import IMAGE_SUFFIXES
+
+    check_output_path(args.out, args.overwrite, suffixes=IMAGE_SUFFIXES)
+
+
 def cmd_plot_phase(args: argparse.Namespace) -> None:
     from troupe.outputs import plots
 
+    _check_image(args)
     path = Path(args.input)
     if path.is_dir() and args.checkpoint:
         features, groups = _model_phase(path, args.checkpoint, args.split)
@@ -193,6 +212,7 @@ def cmd_plot_phase(args: argparse.Namespace) -> None:
 def cmd_plot_curves(args: argparse.Namespace) -> None:
     from troupe.outputs import plots
 
+    _check_image(args)
     metrics = plots.read_metrics(args.run_dir)
     fig = plots.training_curves_figure(metrics, args.metrics, args.log_y, args.title)
     print(f"wrote {plots.save_png(fig, args.out, args.overwrite)} ({len(args.metrics or metrics)} metrics)")
@@ -202,6 +222,7 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
     from troupe.music.feature_cache import cached_music_features
     from troupe.outputs import plots
 
+    _check_image(args)
     chor, music, name, start = load_window(args)
     music = Path(args.music) if args.music else music
     if music is None:
@@ -222,18 +243,22 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
 # ----------------------------------------------------------------------------- parser
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe render``, ``export``, ``view`` and ``plot``."""
+    from troupe.constants import MAX_VIDEO_SIDE
     from troupe.outputs.camera import CAMERA_NAMES
     from troupe.outputs.export import FORMATS
 
     render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
     _add_input(render)
-    render.add_argument("--out", required=True, help="video file to write (.mp4)")
+    render.add_argument("--out", required=True, metavar="OUT.mp4",
+                        help="video file to write: .mp4 (H.264 with the music as AAC); other suffixes are refused")
     render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
     render.add_argument("--no-music", action="store_true", help="write a silent video")
     render.add_argument("--camera", default="front", choices=CAMERA_NAMES,
                         help="front, top, or orbit (circles the group over the clip); default front")
-    render.add_argument("--width", type=positive_int, default=960, help="pixels, even (default 960)")
-    render.add_argument("--height", type=positive_int, default=540, help="pixels, even (default 540)")
+    render.add_argument("--width", type=whole_number, default=960,
+                        help=f"pixels, even, 16 to {MAX_VIDEO_SIDE} (default 960)")
+    render.add_argument("--height", type=whole_number, default=540,
+                        help=f"pixels, even, 16 to {MAX_VIDEO_SIDE} (default 540)")
     render.add_argument("--title", help="text in the top-left corner")
     render.add_argument("--numbers", action="store_true", help="write each dancer's index (0, 1, ...) above its head")
     render.add_argument("--overwrite", action="store_true", help="replace an existing video")

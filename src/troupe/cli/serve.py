@@ -27,6 +27,12 @@ def cmd_serve(args: argparse.Namespace) -> None:
         except OSError as exc:
             raise TroupeError(f"cannot listen on {args.host}:{args.port} ({exc.strerror}); pick another --port") \
                 from None
+    if args.folder:
+        from pathlib import Path
+
+        from troupe.fileio import check_can_create
+
+        check_can_create(Path(args.folder) / "job", parents=True)  # made if missing; a file is refused
     settings = ServeSettings(checkpoint=args.checkpoint, workers=args.workers, max_waiting=args.queue,
                              max_upload_mb=args.max_upload_mb, keep_minutes=args.keep_minutes,
                              max_dancers=args.max_dancers, max_seconds=args.max_seconds, root=args.folder)

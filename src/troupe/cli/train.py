@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from troupe.cli.main import non_negative_float, positive_float, positive_int
+from troupe.cli.main import non_negative_float, positive_float, positive_int, seed
 
 
 def _devices(text: str) -> str | int:
@@ -13,6 +13,11 @@ def _devices(text: str) -> str | int:
 
 
 def cmd_train(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from troupe.fileio import check_can_create
+
+    check_can_create(Path(args.out) / "config.json", parents=True)  # made if missing; before Lightning loads
     from troupe.config import override, preset
     from troupe.errors import TroupeError
     from troupe.train.trainer import is_primary_process, load_run_config, train
@@ -59,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop when more than K steps had a NaN or inf loss (they are skipped; default 20)")
     p.add_argument("--val-every", type=positive_int, help="validate and checkpoint every K steps")
     p.add_argument("--workers", type=int, help="data-loading worker processes (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--overwrite", action="store_true", help="start over in a run folder that holds a run")
     p.add_argument("--init", metavar="CKPT",

@@ -50,7 +50,7 @@ from troupe.generate.keyframes import (
     formation_keyframes,
     section_times,
 )
-from troupe.generate.options import GenerateOptions, check_database
+from troupe.generate.options import GenerateOptions, check_dancers, check_database
 from troupe.generate.precision import resolve_precision
 from troupe.generate.separation import resolve_collisions, separate_bodies
 from troupe.generate.windows import blend_weights, colour_graph, window_starts
@@ -128,9 +128,7 @@ class DanceGenerator:
             raise TypeError(f"options must be a GenerateOptions, got {type(options).__name__} "
                             "(pass the seed and the other options by name: seed=1)")
         opts = (options if options is not None else GenerateOptions()).replace(**fields)
-        if not isinstance(dancers, (int, np.integer)) or not 1 <= dancers <= opts.max_dancers:
-            raise TroupeError(f"--dancers must be between 1 and {opts.max_dancers} (raise the limit with "
-                              f"--max-dancers), got {dancers}")
+        check_dancers(dancers, opts.max_dancers)
         duration, max_seconds, neural = opts.duration, opts.max_seconds, opts.engine == "neural"
         meta = {"seed": int(opts.seed), "checkpoint": self.checkpoint_name, "troupe_version": __version__,
                 "engine": opts.engine}
@@ -144,8 +142,9 @@ class DanceGenerator:
             feats = music
         else:
             path = Path(music)
-            log.info("reading the music %s and its features: onsets, beats, chroma (the first run in a new "
-                     "environment also compiles librosa's kernels, 25-30 s)", path.name)
+            first = "" if audio.kernels_compiled() else " (the first run in a new environment also compiles librosa's " \
+                                                         "kernels, 25-30 s)"
+            log.info("reading the music %s and its features: onsets, beats, chroma%s", path.name, first)
             feats = audio.music_features(path, fps=self.cfg.fps, duration=duration, max_seconds=max_seconds)
             meta.update(music=str(path), music_sha256=file_sha256(path))
         total = feats.num_frames

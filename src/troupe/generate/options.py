@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_TEMPERATURE
+from troupe.constants import DECODE_BATCH, DEFAULT_UNISON, MAX_DANCERS, MAX_MUSIC_SECONDS, MAX_SEED, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generate.precision import PRECISIONS
 
@@ -44,6 +44,25 @@ def _real(value) -> bool:
     return isinstance(value, numbers.Real) and math.isfinite(value)
 
 
+def check_between(flag: str, value, lo, hi, *, whole: bool = False, raise_with: str | None = None) -> None:
+    """The one check and wording of a generation limit: TroupeError ``FLAG must be between LO and HI, got
+    VALUE`` unless ``value`` is a finite number (a whole one with ``whole``) in [lo, hi]. ``raise_with``:
+    the flag that raises ``hi``, named in the message."""
+    ok = isinstance(value, numbers.Integral) if whole else _real(value)
+    if not (ok and not isinstance(value, bool) and lo <= value <= hi):
+        shown = (lambda v: str(v)) if whole else (lambda v: f"{v:g}")
+        got = shown(value) if ok else repr(value)
+        raise TroupeError(f"{flag} must be between {shown(lo)} and {shown(hi)}"
+                          f"{f' (raise the limit with {raise_with})' if raise_with else ''}, got {got}")
+
+
+def check_dancers(dancers, max_dancers: int = MAX_DANCERS, raise_with: str | None = "--max-dancers") -> None:
+    """TroupeError (one line) unless ``dancers`` is a whole number in [1, ``max_dancers``]: what
+    :meth:`~troupe.generate.generator.DanceGenerator.generate` and the commands check before the model loads.
+    ``raise_with``: the flag that raises the limit (None where there is none, ``troupe demo``)."""
+    check_between("--dancers", dancers, 1, max_dancers, whole=True, raise_with=raise_with)
+
+
 @dataclass(frozen=True, eq=False)
 class GenerateOptions:
     """Every option of a generation except the music, the number of dancers and the progress callback.
@@ -54,7 +73,8 @@ class GenerateOptions:
     """
 
     seed: int = 0
-    """The same seed gives the same dance (prior noise, sampled start positions, the turn plan's draw)."""
+    """The same seed gives the same dance (prior noise, sampled start positions, the turn plan's draw); 0 to
+    :data:`troupe.constants.MAX_SEED`."""
     duration: float | None = None
     """Seconds from the start of the music to dance to (None: all of it), in (0, ``max_seconds``]."""
     formation_name: str | None = None
@@ -140,10 +160,9 @@ class GenerateOptions:
             raise TroupeError(f"--precision must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         if not (self.every == "sections" or (_real(self.every) and self.every > 0)):
             raise TroupeError(f"--every must be a positive number of seconds or 'sections', got {self.every!r}")
-        if not (_real(self.temperature) and 0 <= self.temperature <= MAX_TEMPERATURE):
-            raise TroupeError(f"--temperature must be between 0 and {MAX_TEMPERATURE:g}, got {self.temperature}")
-        if not (isinstance(self.unison, numbers.Real) and 0 <= self.unison <= 1):
-            raise TroupeError(f"--unison must be between 0 and 1, got {self.unison}")
+        check_between("--seed", self.seed, 0, MAX_SEED, whole=True)
+        check_between("--temperature", self.temperature, 0, MAX_TEMPERATURE)
+        check_between("--unison", self.unison, 0, 1)
 
     def replace(self, **fields) -> GenerateOptions:
         """A copy with ``fields`` (names of this class's fields) changed, checked again; TypeError names a

@@ -285,6 +285,39 @@ def _check_samples(p: Path, data: np.ndarray) -> np.ndarray:
     return data
 
 
+def _check_length(seconds: float) -> None:
+    """TroupeError unless ``seconds`` of music are at least MIN_MUSIC_SECONDS."""
+    if seconds < MIN_MUSIC_SECONDS:
+        raise TroupeError(f"the music lasts {seconds:.2f} s; give at least {MIN_MUSIC_SECONDS:g} s of music")
+
+
+def check_music_file(path: str | os.PathLike, duration: float | None = None,
+                     max_seconds: float = MAX_MUSIC_SECONDS) -> float:
+    """Read ``path`` as :func:`music_features` will and refuse, before any long work (a model loading),
+    what it would refuse: everything :func:`load_audio` does (missing, not audio, silent, too long) and
+    music shorter than MIN_MUSIC_SECONDS, in the same one-line words. Decoding only (no features):
+    a fraction of a second for a song. Returns the seconds of music used (the first ``duration`` s)."""
+    wave, sr = load_audio(path, duration=duration, max_seconds=max_seconds)
+    try:
+        _check_length(wave.shape[0] / sr)
+    except TroupeError as err:
+        raise TroupeError(f"{Path(path)}: {err}") from None
+    return wave.shape[0] / sr
+
+
+def kernels_compiled() -> bool:
+    """Whether librosa's numba kernels are already compiled into numba's on-disk cache (an index file
+    ``*.nbi`` for librosa's sources: beside them, under ``$NUMBA_CACHE_DIR``, or in the user's numba cache
+    when the package folder is read-only). False: the first feature extraction here compiles them (25-30 s)."""
+    roots = [(Path(librosa.__file__).parent, "")]
+    roots += [(Path(d), "librosa") for d in (os.environ.get("NUMBA_CACHE_DIR"), Path.home() / ".cache" / "numba") if d]
+    for root, part in roots:
+        with contextlib.suppress(OSError):
+            if root.is_dir() and any(part in str(p) for p in root.rglob("*.nbi")):
+                return True
+    return False
+
+
 def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures:
     """Compute the EDGE-baseline music features of a mono waveform, one row per motion frame.
 
@@ -316,8 +349,7 @@ def extract_features(wave: np.ndarray, sr: int, fps: int = FPS) -> MusicFeatures
         raise TroupeError("audio holds NaN or infinite samples")
     num_frames = frame_count(y.shape[0], int(sr), int(fps))
     duration_s = y.shape[0] / sr
-    if duration_s < MIN_MUSIC_SECONDS:
-        raise TroupeError(f"the music lasts {duration_s:.2f} s; give at least {MIN_MUSIC_SECONDS:g} s of music")
+    _check_length(duration_s)
 
     feat_sr = feature_sample_rate(int(fps))
     if sr != feat_sr:

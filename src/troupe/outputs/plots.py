@@ -23,16 +23,16 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import argrelextrema
 
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path
+from troupe.fileio import atomic_path, check_output_path
 
 _DPI = 110
+#: What a plot may be named: every figure is a PNG image.
+IMAGE_SUFFIXES = (".png",)
 
 
 def save_png(fig: Figure, out: str | os.PathLike, overwrite: bool = True) -> Path:
     """Save ``fig`` as PNG at ``out`` atomically; returns the path."""
-    path = Path(out)
-    if path.suffix.lower() != ".png":
-        raise TroupeError(f"plots are PNG images; give a name ending in .png, not {path}")
+    path = check_output_path(out, overwrite, suffixes=IMAGE_SUFFIXES)
     FigureCanvasAgg(fig)
     with atomic_path(path, overwrite) as tmp:
         fig.savefig(tmp, format="png", dpi=_DPI)

@@ -42,10 +42,15 @@ from matplotlib.transforms import IdentityTransform
 from tqdm import tqdm
 
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path
+from troupe.constants import MAX_VIDEO_SIDE
+from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs.camera import CAMERA_NAMES, NEAR, Camera, camera_path, draw_order, padded_bounds
 from troupe.outputs.palette import dancer_rgb, limb_shades
 from troupe.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
+
+#: What ``render_video`` writes, by suffix: H.264 in mp4 (the bundled ffmpeg has VP9/Opus for .webm, but
+#: the encoder and the music's codec here are H.264/AAC's; .gif could hold no music).
+VIDEO_SUFFIXES = (".mp4",)
 
 HEAD_RADIUS = 0.11  # metres, drawn around the head joint pushed 60% further along the neck-head bone
 _SHADOW_RADII = (0.18, 0.26, 0.34, 0.42)  # metres; stacked translucent discs give a soft edge
@@ -358,6 +363,15 @@ def check_joints(joints: np.ndarray) -> np.ndarray:
     return arr
 
 
+def check_video_size(width: int, height: int) -> None:
+    """TroupeError (one line, naming ``--width`` / ``--height``) unless both are even whole numbers of
+    pixels from 16 to :data:`troupe.constants.MAX_VIDEO_SIDE` (H.264 with yuv420p needs even sides)."""
+    for name, value in (("width", width), ("height", height)):
+        if not isinstance(value, int) or not 16 <= value <= MAX_VIDEO_SIDE or value % 2:
+            raise TroupeError(f"--{name} must be an even number of pixels from 16 to {MAX_VIDEO_SIDE}, "
+                              f"got {value!r}")
+
+
 def check_music(music_path: str | os.PathLike | None) -> Path | None:
     """``music_path`` as a Path after checking ffmpeg can read audio from it (None stays None)."""
     if music_path is None:
@@ -395,7 +409,7 @@ def render_video(
         music_path: audio to mux in as AAC, starting at frame 0 and cut to the video's
             length (T / fps seconds); None for a silent video.
         music_start: where in the music frame 0 is, seconds (the music plays from there).
-        width, height: even image size, pixels.
+        width, height: even image size, pixels, 16 to :data:`troupe.constants.MAX_VIDEO_SIDE` each.
         camera: one of :data:`CAMERA_NAMES` (see the module docstring).
         title: text drawn in the top-left corner.
         numbers: write each dancer's index (0, 1, ...: the order of ``joints``) above its head.
@@ -406,10 +420,9 @@ def render_video(
     Returns:
         ``out_path`` as a Path. Raises TroupeError for bad input or an ffmpeg failure.
     """
+    check_output_path(out_path, overwrite, suffixes=VIDEO_SUFFIXES)
+    check_video_size(width, height)
     joints = check_joints(joints)
-    for name, value in (("width", width), ("height", height)):
-        if not isinstance(value, int) or value < 16 or value % 2:
-            raise TroupeError(f"{name} must be an even integer >= 16 (H.264 with yuv420p), got {value!r}")
     if not isinstance(fps, int) or fps < 1:
         raise TroupeError(f"fps must be a positive integer, got {fps!r}")
     if camera not in CAMERA_NAMES:

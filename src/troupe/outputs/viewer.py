@@ -39,6 +39,9 @@ from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs import render
 from troupe.outputs.palette import DANCER_COLORS, dancer_rgb, limb_shades
 
+#: What the viewer page may be named (the first is what troupe writes).
+PAGE_SUFFIXES = (".html", ".htm")
+
 _TEMPLATE = "viewer_template.html"
 _STEP_M = 0.001  # quantisation step of the stored positions, metres
 _AUDIO_BITRATE = "128k"
@@ -126,10 +129,7 @@ def write_viewer(joints: np.ndarray, out_path: str | os.PathLike, fps: int = 30,
     if not isinstance(fps, int) or fps < 1:
         raise TroupeError(f"fps must be a positive integer, got {fps!r}")
     music = render.check_music(music_path)
-    out = Path(out_path)
-    if out.suffix.lower() not in (".html", ".htm"):
-        raise TroupeError(f"the viewer is an HTML page; give a name ending in .html, not {out}")
-    check_output_path(out, overwrite)  # fail before the transcoding
+    out = check_output_path(out_path, overwrite, suffixes=PAGE_SUFFIXES)  # fail before the transcoding
     audio_url = None if music is None else _audio_data_url(music, joints.shape[1] / fps, music_start)
     html = page_html(joints, fps, audio_url, title)
     with atomic_path(out, overwrite) as tmp:

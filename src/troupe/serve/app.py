@@ -40,11 +40,11 @@ from fastapi import FastAPI, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from starlette.datastructures import UploadFile
 
-from troupe.constants import DEFAULT_UNISON, MAX_TEMPERATURE
+from troupe.constants import DEFAULT_UNISON, MAX_SEED, MAX_TEMPERATURE
 from troupe.errors import TroupeError
 from troupe.generate.options import ENGINE_HELP, ENGINES
 from troupe.serve.jobs import Job, JobQueue, QueueFull
-from troupe.serve.pipeline import server_option
+from troupe.serve.pipeline import page_words, server_option
 
 #: Audio the upload accepts (by extension; the content is checked when the job runs).
 AUDIO_SUFFIXES = (".wav", ".mp3", ".ogg", ".flac")
@@ -153,7 +153,7 @@ async def _json_upload(upload, job: Job, name: str, what: str, read):
     try:
         return read(job.folder / name)
     except TroupeError as exc:
-        raise BadRequest(str(exc).replace(f"{job.folder}/", "")) from None
+        raise BadRequest(page_words(str(exc).replace(f"{job.folder}/", ""))) from None
 
 
 def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI:
@@ -221,7 +221,7 @@ def create_app(settings: ServeSettings | None = None, generator=None) -> FastAPI
                 raise BadRequest("choose a song to upload or a built-in track")
             formation = _form_choice(form, "formation", FORMATIONS, "formation")
             params = {"dancers": _form_number(form, "dancers", 8, 1, settings.max_dancers, int, "--max-dancers"),
-                      "seed": _form_number(form, "seed", 0, 0, 2**31 - 1, int),
+                      "seed": _form_number(form, "seed", 0, 0, MAX_SEED, int),
                       "temperature": _form_number(form, "temperature", 1.0, 0.0, MAX_TEMPERATURE),
                       "unison": _form_number(form, "unison", DEFAULT_UNISON, 0.0, 1.0),
                       "engine": _form_choice(form, "engine", ENGINES, "engine") or ENGINES[0],

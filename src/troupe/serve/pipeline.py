@@ -6,6 +6,8 @@ Every file goes into the job's own folder under a fixed name (see ``RESULTS`` in
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from troupe.constants import DEFAULT_UNISON
@@ -20,6 +22,24 @@ _GENERATE, _RENDER = 0.45, 0.40
 def server_option(flag: str) -> str:
     """How the page names a limit that only whoever runs the server can change: its ``troupe serve`` option."""
     return f"the server's {flag} option"
+
+
+#: How the page names what a ``troupe generate`` flag sets: the label of its form field (page.html).
+FIELD_LABELS = {"--dancers": "Dancers", "--seed": "Seed", "--temperature": "Variety", "--unison": "Together",
+                "--formation": "Formation", "--duration": "Seconds", "--engine": "Engine",
+                "--start": "Start positions", "--keyframes": "Keyframes"}
+#: Limits that only whoever runs the server can raise (:func:`server_option`).
+SERVER_LIMITS = ("--max-seconds", "--max-dancers")
+
+
+def page_words(text: str) -> str:
+    """``text`` (a TroupeError's message, written for the command line) with each flag named as the page
+    names it: the label of its field, or for a limit, the ``troupe serve`` option that sets it."""
+    def word(match: re.Match) -> str:
+        flag = match.group(0)
+        return server_option(flag) if flag in SERVER_LIMITS else FIELD_LABELS.get(flag, flag)
+
+    return re.sub(r"--[a-z][a-z-]*", word, text)
 
 
 def run_job(job: Job, gen, settings) -> None:
@@ -50,11 +70,7 @@ def run_job(job: Job, gen, settings) -> None:
         dance = gen.generate(music, dancers=p["dancers"], options=opts,
                              on_progress=lambda f: job.update("generating the dance", 0.03 + (_GENERATE - 0.03) * f))
     except TroupeError as exc:  # name the user's file, not the server's copy; the page's fields, not flags
-        text = str(exc).replace(str(music), job.info.get("song", "the song"))
-        text = text.replace("--duration", "Seconds").replace("--engine", "Engine")
-        for flag in ("--max-seconds", "--max-dancers"):  # limits only the server's owner can raise
-            text = text.replace(flag, server_option(flag))
-        raise TroupeError(text) from None
+        raise TroupeError(page_words(str(exc).replace(str(music), job.info.get("song", "the song")))) from None
     job.info.update(dancers=dance.num_dancers, seconds=round(dance.duration_s, 2))
     dance.save(folder / "dance.npz")
     job.files["npz"] = "dance.npz"

@@ -42,7 +42,7 @@ import torch
 
 from troupe import skeleton
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path
+from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs.choreography import Choreography
 
 #: Scale from metres to each supported unit.
@@ -215,9 +215,7 @@ def write_bvh(chor: Choreography, out: str | os.PathLike, *, one_file: bool = Fa
     n = chor.num_dancers
     channels = [motion_channels(chor.smpl_poses[i], chor.root_trans[i], units) for i in range(n)]
     if one_file:
-        path = Path(out)
-        if path.suffix.lower() != ".bvh":
-            raise TroupeError(f"--one-file writes one .bvh file; give a name ending in .bvh, not {path}")
+        path = check_output_path(out, overwrite, suffixes=(".bvh",))
         width = max(2, len(str(n - 1)))
         with atomic_path(path, overwrite) as tmp:
             _write_file(tmp, [f"dancer{i:0{width}d}_" for i in range(n)], channels, chor.fps, units, group=True)

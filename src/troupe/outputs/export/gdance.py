@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from troupe import __version__
-from troupe.fileio import atomic_path
+from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs.choreography import Choreography
 
 _PROTOCOL = 4  # what the dataset's own files use; readable from Python 3.4 on
@@ -34,7 +34,7 @@ def gdance_dict(chor: Choreography) -> dict:
 
 def write_gdance(chor: Choreography, out: str | os.PathLike, *, overwrite: bool = False) -> Path:
     """Write ``chor`` as an AIOZ-GDance motion pickle ``out`` (conventionally ``<seq>.pkl``), atomically."""
-    path = Path(out)
+    path = check_output_path(out, overwrite, suffixes=(".pkl",))
     with atomic_path(path, overwrite) as tmp:
         with open(tmp, "wb") as fh:
             pickle.dump(gdance_dict(chor), fh, protocol=_PROTOCOL)

@@ -31,7 +31,7 @@ import torch
 
 from troupe import __version__, skeleton
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path
+from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs.choreography import Choreography
 from troupe.outputs.palette import dancer_rgb, srgb_to_linear
 
@@ -231,9 +231,7 @@ def build_gltf(chor: Choreography) -> gl.GLTF2:
 
 def write_glb(chor: Choreography, out: str | os.PathLike, *, overwrite: bool = False) -> Path:
     """Write ``chor`` as a binary glTF file ``out`` (must end in .glb), atomically."""
-    path = Path(out)
-    if path.suffix.lower() != ".glb":
-        raise TroupeError(f"glTF export writes a binary .glb file; give a name ending in .glb, not {path}")
+    path = check_output_path(out, overwrite, suffixes=(".glb",))
     doc = build_gltf(chor)
     with atomic_path(path, overwrite) as tmp:
         doc.save_binary(str(tmp))
