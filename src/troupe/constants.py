@@ -57,3 +57,7 @@ MAX_SEED = 2**32 - 1
 #: The largest video side (pixels) ``troupe render --width / --height`` accepts: one frame is
 #: width x height x 4 bytes in memory (64 MB at 4096 x 4096).
 MAX_VIDEO_SIDE = 4096
+
+#: The most groups ``troupe data synth`` / ``data build`` make in one dataset (``--groups``; the paper's
+#: AIOZ-GDance has 16.7 k): a bound that keeps a typo from filling the disk.
+MAX_GROUPS = 100_000

@@ -2,12 +2,14 @@
 
 A :class:`troupe.errors.TroupeError` anywhere below ends the program with exit
 status 2 and one line ``troupe: error: ...`` on stderr; argparse's own usage errors
-do the same. Any other exception is a bug and keeps its traceback.
+do the same, and so does a path too long for any file system (ENAMETOOLONG, whichever reader
+meets it). Any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
 import sys
@@ -186,6 +188,11 @@ def main(argv: list[str] | None = None) -> int:
         args.func(args)
     except TroupeError as exc:
         print(f"troupe: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno != errno.ENAMETOOLONG:  # a path the user typed that no file system takes: any reader's
+            raise
+        print(f"troupe: error: cannot use {str(exc.filename)[:60]}...: the name is too long", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("troupe: interrupted", file=sys.stderr)

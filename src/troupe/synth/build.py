@@ -45,10 +45,11 @@ import soundfile as sf
 from tqdm import tqdm
 
 from troupe import __version__
-from troupe.constants import FPS
+from troupe.constants import FPS, MAX_GROUPS
 from troupe.data import gdance, retargeting
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_folder, check_output_folder
+from troupe.generate.options import check_between
 from troupe.music import audio, feature_cache
 from troupe.synth import beat_warp, choreo_synth
 
@@ -75,8 +76,7 @@ class BuildConfig:
 
     def validate(self) -> None:
         """Raise TroupeError for settings that cannot make a dataset."""
-        if self.groups < 1:
-            raise TroupeError(f"--groups must be at least 1, got {self.groups}")
+        check_between("--groups", self.groups, 1, MAX_GROUPS, whole=True)
         if not 1 <= self.min_dancers <= self.max_dancers <= 64:
             raise TroupeError(f"need 1 <= min dancers <= max dancers <= 64, got {self.min_dancers}-{self.max_dancers}")
         if not 0.0 <= self.max_tempo_change < 1.0:

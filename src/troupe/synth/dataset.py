@@ -24,9 +24,10 @@ import numpy as np
 from tqdm import tqdm
 
 from troupe import __version__
-from troupe.constants import FPS
+from troupe.constants import FPS, MAX_GROUPS
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_folder
+from troupe.generate.options import check_between
 from troupe.synth import choreo_synth, music_synth
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
@@ -53,8 +54,7 @@ class SynthConfig:
 
     def validate(self) -> None:
         """Raise TroupeError for settings that cannot make a dataset."""
-        if self.groups < 1:
-            raise TroupeError(f"--groups must be at least 1, got {self.groups}")
+        check_between("--groups", self.groups, 1, MAX_GROUPS, whole=True)
         if not 1 <= self.min_dancers <= self.max_dancers:
             raise TroupeError(f"need 1 <= min dancers <= max dancers, got {self.min_dancers} and {self.max_dancers}")
         if self.max_dancers > 64:
