@@ -60,8 +60,12 @@ def _stop(*args, **kwargs):
     raise WorkReached()
 
 
-def make_inputs(folder: Path) -> dict[str, str]:
-    """The files the fuzz draws from, under ``folder``: name -> path."""
+def make_inputs(folder: Path, dataset: bool = True) -> dict[str, str]:
+    """The files the fuzz (and ``tests/cli/test_bad_inputs.py``) draws from, under ``folder``: name -> path.
+    ``song.wav`` 3 s of clicks, ``short.wav`` 0.5 s of them, ``silent.wav``, ``text.mp3`` (text), ``dance.npz``
+    (two dancers, 2 s at 30 fps, its music song.wav), ``plain`` (a file without a suffix), ``old.glb`` (an
+    earlier output), folders ``empty`` and ``folder.npz``, JSON files; with ``dataset`` a 3-group
+    ``dataset``."""
     from troupe.cli.main import main
     from troupe.constants import FPS
     from troupe.outputs.choreography import Choreography
@@ -78,13 +82,16 @@ def make_inputs(folder: Path) -> dict[str, str]:
     (folder / "start.json").write_text("[[0, 0], [1, 0]]")
     (folder / "bad.json").write_text("{[")
     (folder / "keys.json").write_text('{"keyframes": [{"time": 0, "positions": [[0, 0], [1, 0]]}]}')
+    (folder / "plain").write_text("a file without a suffix")
+    (folder / "old.glb").write_text("an earlier export")
     (folder / "empty").mkdir()
+    (folder / "folder.npz").mkdir()
     rng = np.random.default_rng(0)
     poses = (0.1 * rng.standard_normal((2, 2 * FPS, 72))).astype(np.float32)
     trans = np.tile(np.array([[[-0.8, 0.95, 0.0]], [[0.8, 0.95, 0.0]]], np.float32), (1, 2 * FPS, 1))
     Choreography.from_smpl(poses, trans, fps=FPS, music=str(folder / "song.wav")).save(folder / "dance.npz")
     with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["data", "synth", "--out", str(folder / "dataset"), "--groups", "3", "--duration", "3",
+        assert not dataset or main(["data", "synth", "--out", str(folder / "dataset"), "--groups", "3", "--duration", "3",
                      "--max-dancers", "3", "--quiet"]) == 0
     names = {p.name: str(p) for p in folder.iterdir()}
     names["missing"] = str(folder / "missing.wav")

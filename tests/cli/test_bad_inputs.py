@@ -2,20 +2,20 @@
 ...`` on stderr, no traceback, no output file left behind, and found before any long work (the model never
 loads: every case runs in-process with checkpoint loading made to fail).
 
-Placeholders in a case's arguments: ``{song}`` a 4-s click track, ``{dance}`` a 3-s two-dancer choreography
-(90 frames at 30 fps), ``{text}`` a text file named .mp3, ``{short}`` 0.5 s of clicks, ``{silent}`` 3 s of
-silence, ``{inputs}`` the folder that holds them (also an empty folder ``{inputs}/empty`` and a folder named
-``{inputs}/folder.npz``). Relative output names land in the test's own empty folder.
+Placeholders in a case's arguments: ``{song}`` a 3-s click track, ``{dance}`` a 2-s two-dancer choreography
+(60 frames at 30 fps), ``{text}`` a text file named .mp3, ``{short}`` 0.5 s of clicks, ``{silent}`` 2 s of
+silence, ``{inputs}`` the folder that holds them and the rest of ``benchmarks/cli_fuzz.py``'s ``make_inputs``
+(an empty folder ``empty``, a folder ``folder.npz``, a file ``plain``, an earlier ``old.glb``). Relative
+output names land in the test's own empty folder.
 """
 
+import importlib.util
 import os
+from pathlib import Path
 
-import numpy as np
 import pytest
-import soundfile as sf
 
 from troupe.cli.main import main
-from troupe.constants import FPS
 
 from cli_helpers import assert_one_line_error
 
@@ -77,14 +77,14 @@ CASES = [
      "--width must be an even number of pixels from 16 to 4096, got 100000"),
     ("render odd", ["render", "{dance}", "--out", "r.mp4", "--height", "541"], "--height must be an even number"),
     ("render tiny", ["render", "{dance}", "--out", "r.mp4", "--width", "-4"], "--width must be an even number"),
-    ("render from past the end", ["render", "{dance}", "--out", "r.mp4", "--from", "2.99"],
-     "--from 2.99 s is after the dance's last frame (2.967 s"),
+    ("render from past the end", ["render", "{dance}", "--out", "r.mp4", "--from", "1.99"],
+     "--from 1.99 s is after the dance's last frame (1.967 s; --from picks the nearest of its 60 frames"),
     ("render missing input", ["render", "{inputs}/none.npz", "--out", "r.mp4"], "none.npz not found"),
     ("render missing music", ["render", "{dance}", "--out", "r.mp4", "--music", "none.wav"], "none.wav not found"),
     # view
     ("view out in /sys", ["view", "{dance}", "--out", "/sys/r.html"], "cannot write in folder /sys"),
     ("view suffix", ["view", "{dance}", "--out", "r.txt"], "give a name ending in one of .html, .htm"),
-    ("view from", ["view", "{dance}", "--out", "r.html", "--from", "4"], "after the dance's last frame"),
+    ("view from", ["view", "{dance}", "--out", "r.html", "--from", "3"], "after the dance's last frame"),
     # export: the suffix of every format
     ("export gdance txt", ["export", "{dance}", "--format", "gdance", "--out", "r.txt"], "give a name ending in .pkl"),
     ("export gltf bvh", ["export", "{dance}", "--format", "gltf", "--out", "r.bvh"], "give a name ending in .glb"),
@@ -131,26 +131,12 @@ CASES = [
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    """The placeholders' files, made once (see the module docstring)."""
-    from troupe.outputs.choreography import Choreography
-
+    """The placeholders' files, made once by the CLI fuzz's own maker (see the module docstring)."""
+    spec = importlib.util.spec_from_file_location("cli_fuzz", Path(__file__).parents[2] / "benchmarks" / "cli_fuzz.py")
+    cli_fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli_fuzz)
     folder = tmp_path_factory.mktemp("inputs")
-    sr = 22050
-    clicks = np.zeros(4 * sr, np.float32)
-    for start in range(0, 4 * sr, sr // 2):
-        clicks[start:start + 200] = 0.8 * np.hanning(200)
-    sf.write(folder / "song.wav", clicks, sr)
-    sf.write(folder / "short.wav", clicks[: sr // 2], sr)
-    sf.write(folder / "silent.wav", np.zeros(3 * sr, np.float32), sr)
-    (folder / "text.mp3").write_text("not music at all\n" * 40)
-    (folder / "plain").write_text("a file without a suffix")
-    (folder / "old.glb").write_text("an earlier export")
-    (folder / "empty").mkdir()
-    (folder / "folder.npz").mkdir()
-    rng = np.random.default_rng(0)
-    poses = (0.1 * rng.standard_normal((2, 3 * FPS, 72))).astype(np.float32)
-    trans = np.tile(np.array([[[-0.8, 0.95, 0.0]], [[0.8, 0.95, 0.0]]], np.float32), (1, 3 * FPS, 1))
-    Choreography.from_smpl(poses, trans, fps=FPS, music=str(folder / "song.wav")).save(folder / "dance.npz")
+    cli_fuzz.make_inputs(folder, dataset=False)
     return folder
 
 
@@ -184,9 +170,9 @@ def test_a_bad_input_is_one_line_exit_2_and_leaves_nothing(inputs, tmp_path, mon
 
 
 def test_every_command_has_a_bad_input_in_the_table():
-    from troupe.cli.main import build_parser
-
     import argparse
+
+    from troupe.cli.main import build_parser
 
     def commands(parser, prefix=()):
         subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
