@@ -56,3 +56,15 @@ FORMATION_EVERY_S = 8.0
 #: ``--every sections``: about one section change per this many seconds of music
 #: (:func:`troupe.generate.keyframes.section_times`; music under 1.5 times it is one section).
 SECTION_S = 12.0
+
+#: The largest random seed accepted (every command's ``--seed``, the web form's): seeds are 0 to
+#: 2**32 - 1, what numpy's and torch's generators all take.
+MAX_SEED = 2**32 - 1
+
+#: The largest video side (pixels) ``troupe render --width / --height`` accepts: one frame is
+#: width x height x 4 bytes in memory (64 MB at 4096 x 4096).
+MAX_VIDEO_SIDE = 4096
+
+#: The most groups ``troupe data synth`` / ``data build`` make in one dataset (``--groups``; the paper's
+#: AIOZ-GDance has 16.7 k): a bound that keeps a typo from filling the disk.
+MAX_GROUPS = 100_000

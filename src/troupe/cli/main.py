@@ -2,12 +2,14 @@
 
 A :class:`troupe.errors.TroupeError` anywhere below ends the program with exit
 status 2 and one line ``troupe: error: ...`` on stderr; argparse's own usage errors
-do the same. Any other exception is a bug and keeps its traceback.
+do the same, and so does a path too long for any file system (ENAMETOOLONG, whichever reader
+meets it). Any other exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
 import sys
@@ -25,16 +27,33 @@ COMMAND_MODULES: tuple[str, ...] = ("troupe.cli.generate", "troupe.cli.data", "t
 
 def positive_int(text: str) -> int:
     """argparse type: a whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    value = whole_number(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
 
 
-def _finite_float(text: str) -> float:
+def whole_number(text: str) -> int:
+    """argparse type: any whole number; its range is checked where the value is used
+    (:func:`troupe.generate.options.check_between`), in one wording for either end."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+
+
+def seed(text: str) -> int:
+    """argparse type: a random seed, a whole number from 0 to :data:`troupe.constants.MAX_SEED`."""
+    from troupe.constants import MAX_SEED
+
+    value = whole_number(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be between 0 and {MAX_SEED}, got {value}")
+    return value
+
+
+def number(text: str) -> float:
+    """argparse type: a finite number; its range is checked where the value is used, as :func:`whole_number`."""
     try:
         value = float(text)
     except ValueError:
@@ -44,9 +63,10 @@ def _finite_float(text: str) -> float:
     return value
 
 
+
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    value = _finite_float(text)
+    value = number(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
     return value
@@ -54,7 +74,7 @@ def positive_float(text: str) -> float:
 
 def unit_fraction(text: str) -> float:
     """argparse type: a finite number in [0, 1]."""
-    value = _finite_float(text)
+    value = number(text)
     if not 0 <= value <= 1:
         raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
     return value
@@ -62,7 +82,7 @@ def unit_fraction(text: str) -> float:
 
 def non_negative_float(text: str) -> float:
     """argparse type: a finite number >= 0."""
-    value = _finite_float(text)
+    value = number(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
     return value
@@ -168,6 +188,11 @@ def main(argv: list[str] | None = None) -> int:
         args.func(args)
     except TroupeError as exc:
         print(f"troupe: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno != errno.ENAMETOOLONG:  # a path the user typed that no file system takes: any reader's
+            raise
+        print(f"troupe: error: cannot use {str(exc.filename)[:60]}...: the name is too long", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("troupe: interrupted", file=sys.stderr)
