@@ -93,3 +93,9 @@ def atomic_folder(path: str | os.PathLike, overwrite: bool = False) -> Iterator[
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def cache_dir() -> Path:
+    """troupe's cache folder: ``$TROUPE_CACHE``, else ``~/.cache/troupe`` (music features, data statistics,
+    the precision timing)."""
+    return Path(os.environ.get("TROUPE_CACHE", Path.home() / ".cache" / "troupe"))

@@ -187,6 +187,7 @@ def test_troupe_bench_writes_json(checkpoint, tmp_path, capsys):
 
     precisions = ["fp32", "bf16"] if bf16_supported() else ["fp32"]
     assert result["machine"]["bf16_native"] == bf16_supported()
+    assert result["auto_precision"]["choice"] in ("fp32", "bf16") and result["auto_precision"]["reason"]
     assert [(r["precision"], r["dancers"]) for r in result["results"]] == [(p, n) for p in precisions for n in (1, 3)]
     assert result["matmul_peak_gflops"]["fp32"] > 0 and all(r["dancer_frames_per_s"] > 0 for r in result["results"])
     # both rates are timings (another process on the cores moves either), so only their use is checked
@@ -218,7 +219,6 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
     at its height or speed threshold may flip a frame, which moves the held point of that contact, and a
     kinematic beat found a frame apart re-times the motion around it by a frame, so the tail is long (max up
     to 21 cm) while most joints agree."""
-    from troupe.generate.precision import bf16_supported, resolve_precision
     from troupe.synth import music_synth
 
     song = tmp_path / "song.wav"
@@ -234,27 +234,87 @@ def test_bf16_stays_close_to_fp32_and_auto_picks_a_precision(tmp_path):
         else:
             rel = np.abs((a.joints - a.joints[..., :1, :]) - (b.joints - b.joints[..., :1, :]))
             assert rel.max() < 0.01 and diff.max() < 0.03 and diff.mean() < 0.002
-    assert resolve_precision("auto") == ("bf16" if bf16_supported() else "fp32")
 
 
-def test_auto_precision_wants_native_bf16_not_onednn_emulation(monkeypatch):
-    """AVX512 without AVX512-BF16 or AMX converts bf16 to fp32 and back (3-4x slower than fp32), so
-    ``auto`` must pick fp32 there; the flags of /proc/cpuinfo decide where torch has no probe."""
+@pytest.mark.parametrize("avx512_bf16, amx, timing, want", [
+    (False, False, None, "fp32"),  # plain AVX512: oneDNN's emulation, 3-4x slower
+    (False, False, {"fp32_s": 1.0, "bf16_s": 0.1}, "fp32"),  # a timing cannot make emulation native
+    (False, True, None, "bf16"),  # AMX
+    (True, True, {"fp32_s": 1.0, "bf16_s": 2.0}, "bf16"),  # AMX is not timed
+    (True, False, None, "fp32"),  # AVX512-BF16 alone, not timed
+    (True, False, {"fp32_s": 0.128, "bf16_s": 0.130, "ratio": 1.02}, "fp32"),  # this project's AMD EPYC
+    (True, False, {"fp32_s": 1.0, "bf16_s": 0.95}, "fp32"),  # within the margin: a tie goes to fp32
+    (True, False, {"fp32_s": 1.0, "bf16_s": 0.6}, "bf16"),
+    (True, False, {"fp32_s": 1.0, "bf16_s": 2.0, "ratio": 0.8}, "bf16"),  # the pairs' ratio decides
+])
+def test_auto_precision_takes_bf16_only_where_it_is_faster(avx512_bf16, amx, timing, want):
+    from troupe.generate.precision import choose
+
+    choice, reason = choose(avx512_bf16, amx, timing)
+    assert choice == want and reason
+
+
+def test_auto_precision_times_once_per_cpu_torch_and_model(monkeypatch, tmp_path):
+    """On AVX512-BF16 without AMX the first ``auto`` runs the timing, later ones read it from
+    $TROUPE_CACHE/precision.json; another CPU or another model is timed again; ``--help`` says what was
+    measured; an unreadable cache is timed again, and a cache that cannot be written is no error."""
+    from troupe.generate import precision
+
+    monkeypatch.setenv("TROUPE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(precision, "bf16_units", lambda: (True, False))
+    calls = []
+
+    def measure(ratio):
+        calls.append(ratio)
+        return {"fp32_s": 0.2, "bf16_s": 0.2 * ratio, "ratio": ratio, "dancers": 32}
+
+    assert "Measured on this machine" not in precision.precision_help()
+    assert precision.resolve_precision("auto", lambda: measure(1.02), "model A") == "fp32"
+    assert precision.resolve_precision("auto", lambda: measure(0.5), "model A") == "fp32"  # cached: not timed
+    assert precision.resolve_precision("auto", lambda: measure(0.5), "model B") == "bf16"  # another model
+    assert calls == [1.02, 0.5]
+    text = precision.precision_help()
+    assert "Measured on this machine" in text and "model A: fp32 0.200 s, bf16 0.204 s a window -> fp32" in text
+    assert "%" not in text  # argparse would read it as a format
+    monkeypatch.setattr(precision, "cpu_model", lambda: "another CPU")
+    assert precision.resolve_precision("auto", lambda: measure(0.5), "model A") == "bf16"
+    assert len(calls) == 3 and len(precision.read_timings()) == 3
+    precision.cache_file().write_text("{not json")
+    assert precision.resolve_precision("auto", lambda: measure(1.5), "model A") == "fp32" and len(calls) == 4
+    assert precision.resolve_precision("auto", None, "model C") == "fp32"  # nothing to time with: fp32
+    monkeypatch.setenv("TROUPE_CACHE", "/proc/no-cache")
+    assert precision.resolve_precision("auto", lambda: measure(0.5), "model A") == "bf16"
+    monkeypatch.setattr(precision, "bf16_units", lambda: (False, True))
+    assert precision.resolve_precision("auto", lambda: measure(9.0), "model D") == "bf16" and len(calls) == 5
+    assert precision.resolve_precision("fp32") == "fp32" and precision.resolve_precision("bf16") == "bf16"
+
+
+def test_bf16_units_from_torch_or_cpuinfo(monkeypatch):
+    """torch's probes where it has them, else the flags of /proc/cpuinfo."""
     import torch
 
     from troupe.generate import precision
 
-    for bf16, amx, want in ((False, False, "fp32"), (True, False, "bf16"), (False, True, "bf16")):
+    for bf16, amx in ((False, False), (True, False), (False, True)):
         monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda v=bf16: v, raising=False)
         monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v, raising=False)
-        monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: True, raising=False)
-        assert precision.resolve_precision("auto") == want
+        assert precision.bf16_units() == (bf16, amx) and precision.bf16_supported() == (bf16 or amx)
     monkeypatch.delattr(torch.cpu, "_is_amx_tile_supported")
-    for flags, want in (({"avx512f", "avx512bw"}, "fp32"), ({"avx512f", "avx512_bf16"}, "bf16"),
-                        ({"amx_bf16", "amx_tile"}, "bf16"), (set(), "fp32")):
+    for flags, want in (({"avx512f", "avx512bw"}, (False, False)), ({"avx512f", "avx512_bf16"}, (True, False)),
+                        ({"amx_bf16", "amx_tile"}, (False, True)), (set(), (False, False))):
         monkeypatch.setattr(precision, "_cpu_flags", lambda f=flags: f)
-        assert precision.resolve_precision("auto") == want
-    assert precision.resolve_precision("bf16") == "bf16"  # asked for by name, it runs anyway
+        assert precision.bf16_units() == want
+
+
+def test_the_generator_times_its_own_decoding():
+    """One thread while it times (CPU time of the calling thread), the caller's threads and timing after."""
+    import torch
+
+    gen = DanceGenerator.from_checkpoint()
+    before, threads = dict(gen.last_timing), torch.get_num_threads()
+    t = gen.time_precisions(pairs=1)
+    assert t["fp32_s"] > 0 and t["bf16_s"] > 0 and t["ratio"] > 0 and t["dancers"] == 32
+    assert gen.last_timing == before and torch.get_num_threads() == threads
 
 
 def test_a_big_dance_goes_through_scratch_files_with_the_same_result(monkeypatch, tmp_path):

@@ -172,7 +172,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         MAX_TEMPERATURE,
     )
     from troupe.generate.options import ENGINE_HELP, ENGINES
-    from troupe.generate.precision import PRECISIONS
+    from troupe.generate.precision import PRECISIONS, precision_help
     from troupe.start_positions import FORMATIONS
 
     engine_help = (f"how each dancer's motion is made: {'; '.join(f'{k} = {v}' for k, v in ENGINE_HELP.items())} "
@@ -231,9 +231,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--engine", choices=ENGINES, default=ENGINES[0], help=engine_help)
     p.add_argument("--database", metavar="DB.npz",
                    help="with --engine match: the motion database to search (default: the shipped one)")
-    p.add_argument("--precision", choices=PRECISIONS, default="auto",
-                   help="the model's arithmetic: bf16 (about twice as fast where the CPU has it), fp32, or auto "
-                        "(default: bf16 where the CPU runs it natively, AVX512-BF16 or AMX)")
+    p.add_argument("--precision", choices=PRECISIONS, default="auto", help=precision_help())
     p.add_argument("--batch", type=positive_int, default=DECODE_BATCH,
                    help=f"dancers decoded at once (default {DECODE_BATCH}; more uses more memory)")
     p.add_argument("--max-dancers", type=positive_int, default=MAX_DANCERS,

@@ -47,6 +47,7 @@ def cmd_bench(args: argparse.Namespace) -> None:
     print(f"matmul peak on this machine: {peaks} (best single product); sustained over 2 s: {sustained}")
     if "bf16" in precisions and not result["machine"]["bf16_native"]:
         print("bf16 not timed: this CPU has no native bf16 (AVX512-BF16 or AMX); oneDNN's emulation is slower than fp32")
+    print(f"--precision auto takes {result['auto_precision']['choice']} here: {result['auto_precision']['reason']}")
     for r in result["results"]:
         print(f"{r['precision']:>5} {r['dancers']:>6} dancers x {r['seconds']:g} s: {r['wall_s']:.2f} s, "
               f"{r['dancer_frames_per_s']:.0f} dancer-frames/s; model {100 * r['model_share_of_wall']:.0f} % of the "
@@ -81,7 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dancers", nargs="+", type=positive_int, default=[1, 10, 100], help="dancer counts")
     p.add_argument("--seconds", type=seconds, default=10.0, help="seconds of music per run (default 10)")
     p.add_argument("--precision", choices=("auto", "fp32", "bf16", "both"), default="both",
-                   help="precision(s) to time (default both: fp32, then bf16 where the CPU has it)")
+                   help="precision(s) to time (default both: fp32, then bf16 where the CPU has it; auto: what "
+                        "generate's --precision auto takes here, which bench also prints)")
     p.add_argument("--preset", choices=("tiny", "paper"),
                    help="time this preset with random weights instead of a checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an existing JSON file")

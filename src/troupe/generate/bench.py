@@ -172,7 +172,8 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
     measured = measure_peaks(bf16_supported())
     peaks, sustained = measured["best"], measured["sustained"]
     rows = []
-    for precision in dict.fromkeys(resolve_precision(p) for p in precisions):
+    auto, why = gen.auto_precision()
+    for precision in dict.fromkeys(auto if p == "auto" else resolve_precision(p) for p in precisions):
         if precision not in peaks:  # bf16 asked for on a CPU without it: emulated, not worth timing
             continue
         gen.generate(feats, dancers=1, seed=0, precision=precision)  # warm-up
@@ -184,6 +185,6 @@ def run(checkpoint: str | None = None, dancers: tuple[int, ...] = (1, 10, 100), 
                          **timing_row(flop_account(cfg, n, frames), n * frames, wall, gen.last_timing["model_s"],
                                       peaks[precision], sustained[precision])})
     return {"benchmark": "troupe bench", "troupe_version": __version__, "checkpoint": gen.checkpoint_name or "random",
-            "machine": machine_info(), "matmul_peak_gflops": peaks, "matmul_sustained_gflops": sustained,
+            "machine": machine_info(), "auto_precision": {"choice": auto, "reason": why}, "matmul_peak_gflops": peaks, "matmul_sustained_gflops": sustained,
             "flops_per_dancer_frame": flops_per_dancer_frame(cfg), "flops_per_window": flops_per_window(cfg),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1), "results": rows}

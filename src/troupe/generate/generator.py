@@ -170,7 +170,7 @@ class DanceGenerator:
             check_within(keyframes, total / self.cfg.fps)  # before the model runs, not after
             start, formation_name = keyframes.positions[0], None
         pos0 = self._start_positions(dancers, opts.seed, formation_name, start)
-        bf16 = resolve_precision(opts.precision) == "bf16"
+        bf16 = (self.resolve_precision(opts.precision) if neural else resolve_precision(opts.precision)) == "bf16"
         steps = opts.steps and opts.foot_lock and neural  # stepping follows the neural engine's travel and turns
         meta["precision"] = "bf16" if bf16 else "fp32"
         snap = opts.beat_snap and neural  # the match engine's clips keep their own timing, chosen for the beat
@@ -265,6 +265,57 @@ class DanceGenerator:
             emb = model.embed_music(feats[None, s:s + w])
             out.append(model.encoder(target[None], emb).sample(scale=0.0).index(0))
         return out
+
+    def resolve_precision(self, precision: str) -> str:
+        """"fp32" or "bf16" for ``precision`` with this model: ``auto`` times this model's decoding in both
+        the first time it is needed on a CPU with AVX512-BF16 but no AMX (:mod:`troupe.generate.precision`)."""
+        return resolve_precision(precision, measure=self.time_precisions, model_key=self._size_key())
+
+    def auto_precision(self) -> tuple[str, str]:
+        """What ``--precision auto`` takes with this model here, and why
+        (:func:`troupe.generate.precision.auto_precision`)."""
+        from troupe.generate.precision import auto_precision
+
+        return auto_precision(self.time_precisions, self._size_key())
+
+    def _size_key(self) -> str:
+        c = self.cfg
+        return f"model width {c.width}, blocks {c.blocks}, ff {c.ff}, window {c.window}"
+
+    def time_precisions(self, pairs: int = 5) -> dict:
+        """Time one window of :data:`~troupe.generate.precision.TIMED_DANCERS` dancers decoded (the neural
+        engine's decoder and global motion predictor, random music) in fp32 and in bf16, back to back,
+        ``pairs`` times after one untimed run each.
+
+        Timed on one torch thread in that thread's CPU time, which other processes on a shared machine
+        hardly move (on 2 cores under a load of 5-6, wall times of the same run varied 0.3-4 s, its CPU
+        time 0.124-0.128 s); the fastest run of each decides.
+
+        Returns:
+            ``{"fp32_s", "bf16_s"}``: the fastest run's CPU seconds of each; ``"ratio"``: bf16 / fp32 of
+            those; ``"dancers"``, ``"pairs"``.
+        """
+        from troupe.generate.precision import TIMED_DANCERS
+
+        music = np.random.default_rng(0).standard_normal((self.cfg.window, self.cfg.music_dim)).astype(np.float32)
+        pos0 = formation("grid", TIMED_DANCERS)
+        opts = GenerateOptions(progress=False, turns=False)
+        times: dict[str, list[float]] = {"fp32": [], "bf16": []}
+        saved, threads = dict(self.last_timing), torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for rep in range(pairs + 1):
+                for name, got in times.items():
+                    tick = time.thread_time()
+                    self._dance(music, pos0, opts, bf16=name == "bf16")
+                    if rep:
+                        got.append(time.thread_time() - tick)
+        finally:
+            torch.set_num_threads(threads)
+            self.last_timing = saved
+        fp32, bf16 = min(times["fp32"]), min(times["bf16"])
+        return {"fp32_s": round(fp32, 4), "bf16_s": round(bf16, 4), "ratio": round(bf16 / fp32, 3),
+                "dancers": TIMED_DANCERS, "pairs": pairs}
 
     # ------------------------------------------------------------------ internals
     def _start_positions(self, n, seed, name, start) -> np.ndarray:

@@ -21,18 +21,13 @@ from tqdm import tqdm
 
 from troupe.constants import FPS
 from troupe.errors import TroupeError
-from troupe.fileio import atomic_path
+from troupe.fileio import atomic_path, cache_dir
 from troupe.music import audio
 
 log = logging.getLogger(__name__)
 
 #: Bump when the feature extraction changes, so stale cache entries are not reused.
 FEATURE_CACHE_VERSION = 2
-
-
-def cache_dir() -> Path:
-    """Folder of the feature cache: $TROUPE_CACHE, else ~/.cache/troupe."""
-    return Path(os.environ.get("TROUPE_CACHE", Path.home() / ".cache" / "troupe"))
 
 
 _DIGESTS: dict[tuple[str, int, int], str] = {}
