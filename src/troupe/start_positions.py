@@ -16,9 +16,17 @@ from troupe.errors import TroupeError
 
 #: Two dancers' pelvises closer than this (m) would put their bodies inside each other.
 BODY_WIDTH = 0.5
-#: Default distance between neighbours in the named formations (m).
+#: Default distance between neighbours in the named formations (m): the training data's (data/synth400's
+#: groups start with their nearest neighbours 1.5-1.76 m apart, median 1.5).
 FORMATION_SPACING = 1.5
-FORMATIONS: tuple[str, ...] = ("line", "circle", "grid", "random")
+FORMATIONS: tuple[str, ...] = ("line", "circle", "grid", "random", "rows")
+#: Above this many dancers the default start is :func:`crowd_rows`, not the training data's mixture: the
+#: training groups had 2-8 dancers, and the mixture widened for hundreds stretches its line component
+#: (weight 0.31, 2.4 m by 3 cm) into single files trailing out to the sides (300 dancers: 87 m wide).
+CROWD_DANCERS = 10
+#: Columns over rows of :func:`crowd_rows` (with rows sqrt(3)/2 spacing apart, the block is about 4:3 in
+#: metres, which a camera 30-40 degrees up fills in a 16:9 frame).
+CROWD_ASPECT = 1.15
 
 
 def formation(name: str, n: int, spacing: float = FORMATION_SPACING, seed: int = 0) -> np.ndarray:
@@ -35,12 +43,32 @@ def formation(name: str, n: int, spacing: float = FORMATION_SPACING, seed: int =
     elif name == "grid":
         cols = int(math.ceil(math.sqrt(n)))
         pts = np.stack((i % cols, -(i // cols)), 1) * spacing
+    elif name == "rows":
+        pts = crowd_rows(n, spacing)
     elif name == "random":
         pts = _dart_throw(lambda rng, k: rng.uniform(-0.5, 0.5, (k, 2)) * math.sqrt(n) * spacing * 1.6,
                           n, spacing * 0.8, np.random.default_rng(seed))
     else:
         raise TroupeError(f"unknown formation {name!r}; choose from {', '.join(FORMATIONS)}")
     return (pts - pts.mean(0, keepdims=True)).astype(np.float32)
+
+
+def crowd_rows(n: int, spacing: float = FORMATION_SPACING) -> np.ndarray:
+    """Positions (n, 2) m of a crowd in staggered rows, front row at +z: a triangular lattice, every
+    neighbour ``spacing`` apart, each row shifted half a spacing against the one in front, so that a
+    dancer stands in the gap between two in front of it, and a raised camera sees every dancer (at
+    32 degrees up none is hidden at 100-1000 dancers). About :data:`CROWD_ASPECT` times as many
+    columns as rows; the last row, if short, in the middle (on the lattice). Not centred: :func:`formation`
+    centres it.
+    """
+    row_gap = spacing * math.sqrt(3) / 2
+    rows = max(1, round(math.sqrt(n / CROWD_ASPECT)))
+    cols = math.ceil(n / rows)
+    rows = math.ceil(n / cols)
+    r, c = np.divmod(np.arange(n), cols)
+    shift = np.where(r == rows - 1, (cols - (n - (rows - 1) * cols)) // 2, 0)  # the short last row's first column
+    x = (c + shift + 0.5 * (r % 2)) * spacing
+    return np.stack((x, -r * row_gap), 1)
 
 
 def _dart_throw(draw, n: int, min_dist: float, rng: np.random.Generator, max_tries: int = 200_000) -> np.ndarray:
@@ -140,3 +168,14 @@ def sample_start_positions(mixture: dict, n: int, seed: int = 0, min_dist: float
 
     pts = _dart_throw(draw, n, min_dist, np.random.default_rng(seed))
     return (pts - pts.mean(0, keepdims=True)).astype(np.float32)
+
+
+def default_start(n: int, mixture: dict | None, seed: int = 0) -> np.ndarray:
+    """Where n dancers start when nothing is asked for (n, 2) m: up to :data:`CROWD_DANCERS`, drawn from
+    the checkpoint's start ``mixture`` (:func:`sample_start_positions`; a grid without one); a crowd
+    beyond that, in :func:`crowd_rows` at the data's spacing."""
+    if n > CROWD_DANCERS:
+        return formation("rows", n)
+    if mixture:
+        return sample_start_positions(mixture, n, seed=seed)
+    return formation("grid", n, seed=seed)

@@ -314,3 +314,54 @@ def test_ffmpeg_failure_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
         render_video(group_motion(), out, width=W, height=H, progress=False)
     assert "\n" not in str(info.value) and "Broken pipe" in str(info.value)
     assert [p.name for p in tmp_path.iterdir()] == ["old.mp4"] and out.read_bytes() == b"old"
+
+
+# ----------------------------------------------------------------------------- hidden dancers, auto camera
+def test_hidden_share_counts_a_dancer_behind_a_nearer_one():
+    """Two dancers one behind the other (the far one at -z): from the front the far one is covered; from
+    above nobody is; side by side nobody is; one dancer never."""
+    from troupe.outputs.camera import hidden_share
+
+    pair = group_motion(2)
+    pair[1] = pair[0] + [0.0, 0.0, -1.5]  # dancer 1 straight behind dancer 0
+    assert hidden_share(pair, fit_camera(pair, "front")) == pytest.approx(0.5)  # dancer 1, every frame
+    assert hidden_share(pair, fit_camera(pair, "top")) == 0.0
+    side = group_motion(2)
+    side[1] = side[0] + [3.0, 0.0, 0.0]
+    assert hidden_share(side, fit_camera(side, "front")) == 0.0
+    assert hidden_share(group_motion(1), fit_camera(group_motion(1), "front")) == 0.0
+    assert hidden_share(pair, camera_path(pair, "front", W, H, FPS), every=7) == pytest.approx(0.5)
+
+
+def test_auto_camera_looks_down_on_a_crowd_and_level_at_a_line():
+    """A line is seen from the front camera's 18 degrees; a crowd in staggered rows from higher, where
+    none is hidden (at 18 degrees most are), and it still frames every joint."""
+    from troupe.outputs.camera import AUTO_PITCHES, auto_pitch, figure_heights, hidden_share
+    from troupe.start_positions import formation
+
+    rest = skeleton.rest_joints().astype(np.float64) + [0.0, skeleton.REST_PELVIS_HEIGHT, 0.0]
+
+    def standing(pos):
+        return np.stack([rest + [x, 0.0, z] for x, z in pos])[:, None]  # (N, 1, 24, 3)
+
+    line = standing(formation("line", 6))
+    assert auto_pitch(line) == AUTO_PITCHES[0]
+    for n in (100, 300):
+        crowd = standing(formation("rows", n))
+        pitch = auto_pitch(crowd)
+        front, auto = fit_camera(crowd, "front"), fit_camera(crowd, "auto")
+        assert 25 <= pitch <= 40 and hidden_share(crowd, auto) <= 0.02 < 0.5 < hidden_share(crowd, front)
+        assert -auto.rotation[2][1] == pytest.approx(math.sin(math.radians(pitch)))  # looks down by the pitch
+        uv = project_points(crowd, auto)
+        assert (uv >= 0).all() and (uv[..., 0] <= 960).all() and (uv[..., 1] <= 540).all()
+        assert np.median(figure_heights(crowd, auto)) > 20  # pixels: figures, not dots
+    high = fit_camera(line, "high")
+    assert -high.rotation[2][1] == pytest.approx(math.sin(math.radians(40)))
+
+
+def test_render_defaults_to_the_auto_camera(tmp_path, monkeypatch):
+    seen = []
+    real = render.camera_path
+    monkeypatch.setattr(render, "camera_path", lambda j, c, *a, **k: seen.append(c) or real(j, c, *a, **k))
+    render_video(group_motion(2, frames=2), tmp_path / "x.mp4", progress=False, width=W, height=H)
+    assert seen == ["auto"]

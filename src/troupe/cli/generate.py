@@ -38,7 +38,7 @@ def output_files(out: str | Path, dancers: int, keep_npz: bool = False) -> list[
 
 
 def write_dance(dance, out: str | Path, music: Path | None, *, keep_npz: bool = False, overwrite: bool = False,
-                progress: bool = True, title: str | None = None) -> list[Path]:
+                progress: bool = True, title: str | None = None, camera: str = "auto") -> list[Path]:
     """Write ``dance`` (a Choreography) as ``out``'s suffix says (:data:`OUT_KINDS`), and with ``keep_npz``
     the choreography .npz beside it (same stem); returns the files written. The one writer of
     ``troupe generate`` and ``troupe demo``."""
@@ -54,7 +54,7 @@ def write_dance(dance, out: str | Path, music: Path | None, *, keep_npz: bool = 
 
         log.info("writing %s (%s)", out, OUT_KINDS[suffix])
         written.append(render_video(dance.joints, out, fps=dance.fps, music_path=music, progress=progress,
-                                    overwrite=overwrite, title=title))
+                                    overwrite=overwrite, title=title, camera=camera))
     elif suffix == ".html":
         from troupe.outputs.viewer import write_viewer
 
@@ -110,7 +110,7 @@ def cmd_generate(args: argparse.Namespace) -> None:
     gen = DanceGenerator.from_checkpoint(args.checkpoint)
     dance = gen.generate(args.music, dancers=args.dancers, options=opts)
     files = write_dance(dance, args.out, Path(args.music), keep_npz=args.keep_npz, overwrite=args.overwrite,
-                        progress=not args.quiet)
+                        progress=not args.quiet, camera=args.camera)
     where = " and ".join(map(str, files)) if len(files) < 3 else f"{len(files)} files ({files[0]} ... {files[-1].name})"
     print(f"wrote {where}: {dance.num_dancers} dancers, {dance.duration_s:.1f} s "
           f"({time.perf_counter() - t0:.1f} s)")
@@ -142,7 +142,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
     dance = DanceGenerator.from_checkpoint(args.checkpoint).generate(song, dancers=args.dancers, seed=args.seed,
                                                                      progress=not args.quiet, engine=args.engine)
     write_dance(dance, video, song, keep_npz=True, overwrite=args.overwrite, progress=not args.quiet,
-                title=f"troupe: {args.dancers} dancers, {track.style}")
+                title=f"troupe: {args.dancers} dancers, {track.style}", camera=args.camera)
     print(f"wrote {video} and {video.with_suffix('.npz')} in {time.perf_counter() - t0:.0f} s")
 
 
@@ -173,7 +173,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     from troupe.generate.options import ENGINE_HELP, ENGINES
     from troupe.generate.precision import PRECISIONS, precision_help
-    from troupe.start_positions import FORMATIONS
+    from troupe.outputs.camera import CAMERA_HELP, CAMERA_NAMES
+    from troupe.start_positions import CROWD_DANCERS, FORMATIONS
 
     engine_help = (f"how each dancer's motion is made: {'; '.join(f'{k} = {v}' for k, v in ENGINE_HELP.items())} "
                    f"(default {ENGINES[0]})")
@@ -185,6 +186,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="what to write, by its suffix: .npz the choreography (what render, view, export and evaluate "
                         "read); .mp4 a video with the music; .html a page that plays it in 3D with the music; .glb "
                         "glTF; .bvh one BVH file per dancer (OUT_00.bvh, ...)")
+    p.add_argument("--camera", default="auto", choices=CAMERA_NAMES, help=f"with .mp4: the camera; {CAMERA_HELP}")
     p.add_argument("--keep-npz", action="store_true",
                    help="with .mp4, .html, .glb or .bvh: also write the choreography .npz beside it (same stem)")
     p.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
@@ -192,7 +194,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=seconds, help="seconds of music to dance to (default: all)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--formation", choices=FORMATIONS,
-                       help="start formation (default: sampled from the training data's start positions)")
+                       help=f"start formation (default: up to {CROWD_DANCERS} dancers sampled from the training data's "
+                            "start positions, a crowd in staggered rows beyond; rows: that crowd)")
     where.add_argument("--start", metavar="FILE.json", help="start positions: a JSON list of [x, z] metres")
     where.add_argument("--keyframes", metavar="FILE.json",
                        help='positions over time: {"keyframes": [{"time": s, "positions": [[x, z], ...]}, ...]}')
@@ -252,6 +255,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--checkpoint", help="model checkpoint (default: the shipped model)")
     d.add_argument("--engine", choices=ENGINES, default=ENGINES[0], help=engine_help)
+    d.add_argument("--camera", default="auto", choices=CAMERA_NAMES, help=f"the video's camera: {CAMERA_HELP}")
     d.add_argument("--overwrite", action="store_true", help="replace the demo's earlier outputs")
     d.add_argument("--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=cmd_demo)

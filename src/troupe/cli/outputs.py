@@ -222,7 +222,7 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
 # ----------------------------------------------------------------------------- parser
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe render``, ``export``, ``view`` and ``plot``."""
-    from troupe.outputs.camera import CAMERA_NAMES
+    from troupe.outputs.camera import CAMERA_HELP, CAMERA_NAMES
     from troupe.outputs.export import FORMATS
 
     render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
@@ -230,8 +230,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     render.add_argument("--out", required=True, help="video file to write (.mp4)")
     render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
     render.add_argument("--no-music", action="store_true", help="write a silent video")
-    render.add_argument("--camera", default="front", choices=CAMERA_NAMES,
-                        help="front, top, or orbit (circles the group over the clip); default front")
+    render.add_argument("--camera", default="auto", choices=CAMERA_NAMES, help=CAMERA_HELP)
     render.add_argument("--width", type=positive_int, default=960, help="pixels, even (default 960)")
     render.add_argument("--height", type=positive_int, default=540, help="pixels, even (default 540)")
     render.add_argument("--title", help="text in the top-left corner")

@@ -60,7 +60,7 @@ from troupe.model.pdvae import PDVAE, canonicalize
 from troupe.model.phase import PhaseParams, dancer_noise, phase_features, window_latents
 from troupe.music import audio
 from troupe.outputs.choreography import Choreography, file_sha256
-from troupe.start_positions import check_spacing, formation, sample_start_positions
+from troupe.start_positions import check_spacing, default_start, formation
 
 #: Each stage of a generation is announced here at INFO (the CLI shows ``troupe: ...`` lines; --quiet hides them).
 log = logging.getLogger(__name__)
@@ -325,9 +325,9 @@ class DanceGenerator:
                 raise TroupeError(f"need {n} start positions of [x, z], got shape {pos.shape}")
             check_spacing(pos)
             return pos
-        if name is None and self.info.get("start_mixture"):
-            return sample_start_positions(self.info["start_mixture"], n, seed=seed)
-        return formation(name or "grid", n, seed=seed)
+        if name is None:
+            return default_start(n, self.info.get("start_mixture"), seed=seed)
+        return formation(name, n, seed=seed)
 
     @staticmethod
     def _precision(bf16: bool):

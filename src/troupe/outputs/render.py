@@ -378,7 +378,7 @@ def render_video(
     *,
     width: int = 960,
     height: int = 540,
-    camera: str = "front",
+    camera: str = "auto",
     title: str | None = None,
     progress: bool = True,
     overwrite: bool = True,
