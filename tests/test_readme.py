@@ -33,3 +33,12 @@ def test_readme_is_a_front_page():
     assert len(text.splitlines()) <= 300
     for page in ("generation", "outputs", "training", "data", "metrics", "benchmarks", "experiments"):
         assert f"(docs/{page}.md)" in text
+
+
+def test_every_benchmark_the_readme_names_exists():
+    """Each figure the README states names the benchmark that reproduces it; that script must be there."""
+    root = README.parent
+    named = set(re.findall(r"python (benchmarks/\w+\.py)", README.read_text()))
+    assert {"benchmarks/motion.py", "benchmarks/quality.py", "benchmarks/crowd.py"} <= named
+    assert all((root / path).is_file() for path in named)
+    assert "at most 0.30 m in" not in README.read_text()  # issue 53: measured 0.36-0.37 m
