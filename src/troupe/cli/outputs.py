@@ -249,7 +249,7 @@ def cmd_plot_beats(args: argparse.Namespace) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``troupe render``, ``export``, ``view`` and ``plot``."""
     from troupe.constants import MAX_VIDEO_SIDE
-    from troupe.outputs.camera import CAMERA_NAMES
+    from troupe.outputs.camera import CAMERA_HELP, CAMERA_NAMES
     from troupe.outputs.export import FORMATS
 
     render = sub.add_parser("render", help="render a dance to an .mp4 video with its music")
@@ -258,8 +258,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="video file to write: .mp4 (H.264 with the music as AAC); other suffixes are refused")
     render.add_argument("--music", help="audio to mux in (default: the dance's own music, if known)")
     render.add_argument("--no-music", action="store_true", help="write a silent video")
-    render.add_argument("--camera", default="front", choices=CAMERA_NAMES,
-                        help="front, top, or orbit (circles the group over the clip); default front")
+    render.add_argument("--camera", default="auto", choices=CAMERA_NAMES, help=CAMERA_HELP)
     render.add_argument("--width", type=whole_number, default=960,
                         help=f"pixels, even, 16 to {MAX_VIDEO_SIDE} (default 960)")
     render.add_argument("--height", type=whole_number, default=540,
