@@ -169,9 +169,9 @@ def test_plot_beats_from_plots_the_window_at_its_own_times(dance, tmp_path, caps
     seen = {}
     figure = plots.beat_alignment_figure
 
-    def spy(joints, fps, beats, title=None, start_s=0.0):
+    def spy(joints, fps, beats, title=None, start_s=0.0, **rest):
         seen.update(joints=np.array(joints), beats=np.array(beats), start_s=start_s)
-        return figure(joints, fps, beats, title, start_s=start_s)
+        return figure(joints, fps, beats, title, start_s=start_s, **rest)
 
     monkeypatch.setattr(plots, "beat_alignment_figure", spy)
     code, _, _ = run_cli(["plot", "beats", str(path), "--out", str(tmp_path / "b.png"), "--from", "1",
