@@ -6,7 +6,7 @@ import pytest
 from troupe import metrics as M
 from troupe import skeleton
 from troupe.generate.footlock import (HOLD_LEASH_M, RELEASE_LIFT_M, detect_contacts, foot_lock, lifted,
-                                      lock_targets)
+                                      lock_targets, with_touchdown)
 from troupe.generate.generator import DanceGenerator
 from troupe.synth import music_synth
 
@@ -270,3 +270,35 @@ def test_a_lift_keeps_its_shape_through_the_blend():
     np.testing.assert_allclose(targets[0, after, 0], held[0], atol=1e-6)  # horizontally the held point
     np.testing.assert_allclose(targets[0, after, 1], ankles[0, after, 1] + held[1] - ankles[0, 9, 1], atol=1e-6)
     assert (np.diff(targets[0, 9:14, 1]) > 0.009).all()  # rising all the way, not pulled down to the contact
+
+
+def test_a_planted_toe_is_held_exactly_on_the_floor():
+    """The match engine's lock (toe_contact, no leash, exact): a planted toe stays to a micrometre where it
+    was put down, on the floor, while the body slides 6 cm under it and the heel lifts; the file's joints are
+    the forward kinematics of its float32 poses and root."""
+    t = 40
+    poses = np.zeros((1, t, 72), np.float32)
+    poses[..., 4 * 3] = poses[..., 5 * 3] = 0.3  # knees a little bent
+    poses[..., 7 * 3] = np.linspace(0.0, -0.5, t)  # the left ankle points the foot down: the heel lifts
+    root = np.zeros((1, t, 3), np.float32)
+    root[..., 0] = np.linspace(0, 0.06, t)
+    root[..., 1] = 0.88
+    contact = np.zeros((1, t, 2), bool)
+    contact[:, 5:35, 0] = True
+    toe_contact = contact.copy()
+    new_poses, new_root, joints = foot_lock(poses, root, contact, toe_contact=toe_contact, leash=None, exact=True,
+                                            floor=True, with_joints=True)
+    toe = joints[0, 5:35, 10]
+    assert np.ptp(toe[:, [0, 2]], axis=0).max() < 1e-6
+    assert np.abs(toe[:, 1]).max() < 1e-6
+    before = skeleton.smpl_to_joints(poses, root)
+    assert np.ptp(before[0, 5:35, 10, 0]) > 0.04  # it slid with the body before
+    np.testing.assert_array_equal(joints, skeleton.smpl_to_joints(new_poses, new_root))
+    assert new_poses.dtype == np.float32 and new_root.dtype == np.float32
+
+
+def test_touchdown_frames_are_held_too():
+    held = np.zeros((1, 10, 2), bool)
+    held[0, 4:6, 0] = True
+    out = with_touchdown(held)
+    assert np.flatnonzero(out[0, :, 0]).tolist() == [3, 4, 5, 6] and not out[0, :, 1].any()

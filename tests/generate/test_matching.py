@@ -12,7 +12,7 @@ from troupe import skeleton
 from troupe.cli.main import main
 from troupe.data.gdance import load_split
 from troupe.errors import TroupeError
-from troupe.generate import matching, motion_db
+from troupe.generate import footlock, matching, motion_db
 from troupe.generate.generator import DanceGenerator
 from troupe.generate.keyframes import load_keyframes
 from troupe.synth import music_synth
@@ -116,6 +116,30 @@ def test_feet_stay_planted_across_jumps(gen, song, database, monkeypatch):
     held = contacts[:, 1:] & contacts[:, :-1]
     assert held.sum() > 100
     assert np.median(slide[held]) < 0.002 and np.percentile(slide[held], 95) < 0.01
+    toes = held[..., 2:] & (feet[:, 1:, 2:, 1] < footlock.RELEASE_LIFT_M)  # planted toes, the data's contact
+    assert toes.sum() > 50
+    assert slide[..., 2:][toes].max() < 1e-5  # exactly where they were put down, jumps or not
+    assert np.abs(feet[:, 1:, 2:, 1][toes]).max() < 1e-5  # on the floor
+    np.testing.assert_allclose(dance.joints, skeleton.smpl_to_joints(dance.smpl_poses, dance.root_trans), atol=1e-6)
+
+
+def test_a_jump_keeps_the_planted_toes(db):
+    """The search takes an entry whose planted toes are the dancer's (toe_state), where one exists."""
+    search = matching.Search(db, matching.MatchSettings())
+    states = matching.toe_state(db.contacts[db.entries])
+    present = set(np.unique(states).tolist())
+    assert {1, 2, 3} <= present
+    rng = np.random.default_rng(1)
+    picks = rng.choice(len(db.entries), 40, replace=False)
+    query = search.weighted({k: db.blocks[k][picks] * db.scales[k] for k in db.blocks})
+    for want in range(4):
+        best = search.nearest(query, toes=np.full(len(picks), want))
+        if want in present:
+            assert np.all(states[best] == want)
+        else:  # no entry has it: the nearest of the others, as without the constraint
+            assert np.array_equal(best, search.nearest(query))
+    free = search.nearest(query)
+    assert np.array_equal(free, picks)  # without the constraint each query finds itself
 
 
 def test_both_engines_hit_the_keyframes(gen, song, database, tmp_path):

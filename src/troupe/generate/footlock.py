@@ -53,9 +53,6 @@ HOLD_LEASH_M = 0.05
 #: airborne frames unchanged. 2 cm released more steps on one song and fewer on another, with more
 #: skate; 4 cm released fewer (see docs/experiments.md).
 RELEASE_LIFT_M = 0.03
-#: A foot point moving up or down slower than this (m/s) next to a held stretch is still on the floor
-#: (:func:`grown_to_floor`).
-SETTLED_SPEED = 0.15
 #: Largest pelvis drop (m) used to reach a held foot.
 MAX_DROP_M = 0.15
 _REACH = 0.999  # the leg is never fully straightened (IK is singular there)
@@ -104,24 +101,13 @@ def lifted(ankle_height: np.ndarray, release: float = RELEASE_LIFT_M) -> np.ndar
     return h - np.percentile(h, 2, axis=1, keepdims=True) > release
 
 
-def grown_to_floor(held: np.ndarray, height: np.ndarray, fps: float, release: float = RELEASE_LIFT_M) -> np.ndarray:
-    """``held`` (n, t, 2) bool grown over the frames next to each held stretch where the point, world height
-    ``height`` (n, t, 2) m, is still on the floor: within ``release`` m of its floor (:func:`lifted`) and
-    moving up or down slower than :data:`SETTLED_SPEED`, and the frame either side. A held stretch then
-    starts on the frame the foot comes down on and ends on the one it leaves from, and the lock's blend falls
-    in the air: a blend on the floor slides the foot."""
-    h = np.asarray(height, np.float64)
-    still = np.zeros(h.shape, bool)
-    still[:, 1:] = np.abs(np.diff(h, axis=1)) * fps < SETTLED_SPEED
-    low = (~lifted(h, release) & still) | held
+def with_touchdown(held: np.ndarray) -> np.ndarray:
+    """``held`` (n, t, 2) bool with the frame before and after each held stretch: the frame the foot comes
+    down on and the one it leaves from are held too, so the lock's blend falls in the air (a blend on the
+    floor slides the foot; the data's feet come down onto the spot they stay on)."""
     out = held.copy()
-    for i in range(h.shape[0]):
-        for leg in range(h.shape[2]):
-            x = np.concatenate(([False], low[i, :, leg], [False])).astype(np.int8)
-            edges = np.flatnonzero(np.diff(x))
-            for a, b in zip(edges[::2], edges[1::2]):
-                if held[i, a:b, leg].any():
-                    out[i, max(a - 1, 0):b + 1, leg] = True  # and the frame it arrives on and the one it leaves from
+    out[:, 1:] |= held[:, :-1]
+    out[:, :-1] |= held[:, 1:]
     return out
 
 
@@ -208,7 +194,7 @@ def _rotation_between(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     cos = (u * v).sum(-1, keepdim=True).clamp(-1.0, 1.0)
     angle = torch.atan2(sin, cos)
     # antiparallel: any axis perpendicular to u
-    other = torch.where(u[..., :1].abs() < 0.9, torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.0, 1.0, 0.0]))
+    other = torch.where(u[..., :1].abs() < 0.9, u.new_tensor([1.0, 0.0, 0.0]), u.new_tensor([0.0, 1.0, 0.0]))
     fallback = torch.cross(u, other.expand_as(u), dim=-1)
     axis = torch.where(sin > 1e-7, axis / sin.clamp_min(1e-12), fallback / fallback.norm(dim=-1, keepdim=True))
     axis = torch.where((sin <= 1e-7) & (cos > 0), torch.zeros_like(axis), axis)
@@ -277,7 +263,7 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
               blend: int = BLEND_FRAMES, with_joints: bool = False, leash: float | None = HOLD_LEASH_M,
               ground: bool = False, steps: bool = False, fps: float = 30.0, beats: np.ndarray | None = None,
               floor: bool = False, release: float | None = None, turn_steps: bool = False,
-              toe_contact: np.ndarray | None = None):
+              toe_contact: np.ndarray | None = None, exact: bool = False):
     """Hold planted feet (module docstring), and with ``steps`` place them where the dancer travels.
 
     Args:
@@ -303,6 +289,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
             the toe is held instead of the ankle: the whole foot moves by the toe's correction (the ankle keeps
             its world orientation), so a planted toe stays exactly where it was put down, heel lifting or not,
             and with ``floor`` it stands on the floor (y = 0), as the data's planted toes do.
+        exact: solve in float64, as the data's own IK plants its feet (in float32 a held toe wanders by
+            a few tenths of a micrometre, which a classifier of the data's windows tells apart), and return
+            the joints as the forward kinematics of the float32 poses and root returned.
         with_joints: also return the world joints (n, t, 24, 3) of the result, from the one forward
             kinematics pass this runs (the pelvis drop moves every joint by the same amount, and
             only the solved legs' knees, ankles and toes are recomputed).
@@ -310,8 +299,9 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     Returns:
         (smpl_poses, root_trans) float32 copies with the locked legs solved (and the joints).
     """
-    poses = np.asarray(smpl_poses, np.float32)
-    root = np.array(root_trans, np.float32)
+    work = np.float64 if exact else np.float32
+    poses = np.asarray(smpl_poses, work)
+    root = np.array(root_trans, work)
     n, t = poses.shape[:2]
     rot = skeleton.axis_angle_to_matrix(torch.from_numpy(poses).reshape(n, t, skeleton.NUM_JOINTS, 3))
     with torch.no_grad():
@@ -319,7 +309,7 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     if ground:
         offset = ground_offset(joints.numpy(), contact(joints.numpy()))
         root[..., 1] += offset
-        joints[..., 1] += torch.from_numpy(offset)[..., None]  # a raised root raises every joint alike
+        joints[..., 1] += torch.from_numpy(offset.astype(work))[..., None]  # a raised root raises every joint alike
     if callable(contact):
         contact = contact(joints.numpy())
     ankle_idx = [leg[2] for leg in LEGS]
@@ -334,7 +324,7 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
         toes = joints[..., [leg[3] for leg in LEGS], :].numpy()
         if release is not None:
             toe_held &= ~lifted(toes[..., 1], release)
-        toe_held = grown_to_floor(toe_held, toes[..., 1], fps, RELEASE_LIFT_M if release is None else release)
+        toe_held = with_touchdown(toe_held)
         toe_target, toe_weight = _held(toes, toe_held, blend, leash, 0.0 if floor else None)
         w = toe_weight[..., None]
         target = ankles + w * (toe_target - toes) + (1.0 - w) * (target - ankles)
@@ -348,11 +338,11 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
     if floor:  # no foot joint under the floor, wherever the leg is: those legs are solved up onto it
         target, weight = _above_floor(target, weight, joints.numpy(), drop)
     if not weight.any():
-        return (poses.copy(), root) + ((joints.numpy(),) if with_joints else ())
+        return _result(poses, root, joints, with_joints, exact)
     root[..., 1] -= drop
     out = poses.reshape(n, t, skeleton.NUM_JOINTS, 3).copy()
     with torch.no_grad():
-        joints[..., 1] -= torch.from_numpy(drop)[..., None]  # a lower pelvis lowers every joint alike
+        joints[..., 1] -= torch.from_numpy(drop.astype(work))[..., None]  # a lower pelvis lowers every joint alike
         off = torch.as_tensor(rest, dtype=rot.dtype)
         for i, leg in enumerate(LEGS):
             on = weight[..., i] > 0
@@ -360,7 +350,7 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
                 continue
             hip, knee, ankle, toe = leg
             g_on, j = glob[on], joints[on]  # copies: j is updated below and written back
-            new = two_bone_ik(rot[on], g_on, j, leg, torch.from_numpy(target[..., i, :][on]))
+            new = two_bone_ik(rot[on], g_on, j, leg, torch.from_numpy(target[..., i, :][on].astype(work)))
             # the leg's forward kinematics again, as skeleton.forward_kinematics runs it
             g_hip = g_on[..., skeleton.PARENTS[hip], :, :] @ new[..., hip, :, :]
             g_knee = g_hip @ new[..., knee, :, :]
@@ -371,8 +361,17 @@ def foot_lock(smpl_poses: np.ndarray, root_trans: np.ndarray, contact: np.ndarra
             aa = skeleton.matrix_to_axis_angle(new[..., [hip, knee, ankle], :, :]).numpy()  # (k, 3, 3)
             for col, jt in enumerate((hip, knee, ankle)):  # only the solved joints change, bit for bit elsewhere
                 out[..., jt, :][on] = aa[:, col]
-    result = (out.reshape(n, t, -1), root)
-    return result + ((joints.numpy(),) if with_joints else ())
+    return _result(out.reshape(n, t, -1), root, joints, with_joints, exact)
+
+
+def _result(poses: np.ndarray, root: np.ndarray, joints: torch.Tensor, with_joints: bool, exact: bool) -> tuple:
+    """:func:`foot_lock`'s return: poses (n, t, 72) and root (n, t, 3) as float32, and with ``with_joints``
+    the joints (n, t, 24, 3) float32: with ``exact`` the forward kinematics of those float32 values, as a
+    reader of the file finds them, else ``joints`` as solved."""
+    result = (poses.astype(np.float32), root.astype(np.float32))
+    if not with_joints:
+        return result
+    return result + (skeleton.smpl_to_joints(*result) if exact else joints.numpy().astype(np.float32),)
 
 
 def _held(points: np.ndarray, contact: np.ndarray, blend: int, leash: float | None,
@@ -406,7 +405,7 @@ def _above_floor(target: np.ndarray, weight: np.ndarray, joints: np.ndarray,
         return target, weight
     where = where.copy()
     where[..., 1] += lift
-    return where.astype(np.float32), np.where(sink, np.maximum(weight, 1.0), weight).astype(np.float32)
+    return where.astype(target.dtype), np.where(sink, np.maximum(weight, 1.0), weight).astype(np.float32)
 
 
 def _with_steps(target: np.ndarray, weight: np.ndarray, joints: np.ndarray, root_rot: np.ndarray,

@@ -242,10 +242,10 @@ class DanceGenerator:
     def _lock_feet(contacts: np.ndarray, part, neural: bool) -> dict:
         """Foot locking's per-engine keywords for dancers ``part`` of ``contacts`` (n, T, 4): the neural engine's
         ankles on a leash (:data:`footlock.HOLD_LEASH_M`); the match engine's toes, planted in the database,
-        held exactly (no leash: its clips travel as the data did)."""
+        held exactly (no leash: its clips travel as the data did; solved in float64, as the data's are)."""
         if neural:
             return {}
-        return {"toe_contact": footlock.toe_contacts(np.asarray(contacts[part])), "leash": None}
+        return {"toe_contact": footlock.toe_contacts(np.asarray(contacts[part])), "leash": None, "exact": True}
 
     @torch.no_grad()
     def encode(self, smpl_poses: np.ndarray, root_trans: np.ndarray, music: audio.MusicFeatures) -> list[PhaseParams]:

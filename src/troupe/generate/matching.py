@@ -46,8 +46,6 @@ log = logging.getLogger(__name__)
 #: The share of the search features' variance the search keeps, and the most axes it keeps (:class:`Search`).
 SEARCH_VARIANCE = 0.99
 SEARCH_DIMS = 64
-#: Added to the cost of an entry whose planted toes differ from the dancer's (:func:`toe_state`).
-MISMATCH_COST = 1e6
 #: Rotation (6D) and pelvis height: the channels a transition blends.
 CHANNELS = skeleton.NUM_JOINTS * 6 + 1
 
@@ -205,8 +203,8 @@ class Search:
                 far = torch.addmm(self.travel.square().sum(1)[None], t, self.travel.T, alpha=-2.0)
                 dist += alpha[i:i + b, None] * (far + t.square().sum(1, keepdim=True))
             if toes is not None:
-                want_toes = torch.from_numpy(np.asarray(toes[i:i + b], np.int64))
-                dist += (self.toes[None] != want_toes[:, None]) * MISMATCH_COST
+                other = self.toes[None] != torch.from_numpy(np.asarray(toes[i:i + b], np.int64))[:, None]
+                dist.masked_fill_(other & ~other.all(1, keepdim=True), math.inf)
             if exclude_clip is not None:
                 for row, c in enumerate(exclude_clip[i:i + b]):
                     lo, hi = self.clip_range[c]
