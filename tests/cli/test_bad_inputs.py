@@ -184,3 +184,18 @@ def test_every_command_has_a_bad_input_in_the_table():
 
     tested = {" ".join(argv[:2]) if argv[0] in ("data", "plot") else argv[0] for _, argv, _ in CASES}
     assert set(commands(build_parser())) <= tested
+
+
+@pytest.mark.parametrize("argv", [["render", "d.npz", "--out", "r.webm"], ["render", "d.npz", "--out", "r.mp4",
+                                   "--width", "100000"], ["view", "d.npz", "--out", "r.txt"],
+                                  ["plot", "beats", "d.npz", "--out", "b.txt"]])
+def test_output_names_are_refused_before_torch_loads(argv, tmp_path):
+    """A wrong suffix or size is refused in a fraction of a second: torch (seconds to import) is never loaded."""
+    import subprocess
+    import sys
+
+    (tmp_path / "d.npz").write_bytes(b"")
+    code = ("import sys; from troupe.cli.main import main; rc = main(%r); "
+            "print(rc, 'torch' in sys.modules)" % (argv,))
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["2", "False"], out.stdout + out.stderr

@@ -91,10 +91,11 @@ def _add_input(p: argparse.ArgumentParser) -> None:
 # ----------------------------------------------------------------------------- render / view
 def cmd_render(args: argparse.Namespace) -> None:
     from troupe.fileio import check_output_path
-    from troupe.outputs.render import VIDEO_SUFFIXES, check_video_size, render_video
+    from troupe.outputs.formats import VIDEO_SUFFIXES, check_video_size
 
     check_output_path(args.out, args.overwrite, suffixes=VIDEO_SUFFIXES)  # before the dance is read
     check_video_size(args.width, args.height)
+    from troupe.outputs.render import render_video
     chor, music, _, start = load_window(args)
     joints = chor.joints
     music = _music_choice(args, music)
@@ -107,9 +108,10 @@ def cmd_render(args: argparse.Namespace) -> None:
 
 def cmd_view(args: argparse.Namespace) -> None:
     from troupe.fileio import check_output_path
-    from troupe.outputs.viewer import PAGE_SUFFIXES, write_viewer
+    from troupe.outputs.formats import PAGE_SUFFIXES
 
     check_output_path(args.out, args.overwrite, suffixes=PAGE_SUFFIXES)  # before the dance is read
+    from troupe.outputs.viewer import write_viewer
     chor, music, name, start = load_window(args)
     joints = chor.joints
     music = _music_choice(args, music)
@@ -184,7 +186,7 @@ def _model_phase(root: Path, checkpoint: str, split: str):
 def _check_image(args: argparse.Namespace) -> None:
     """Refuse a plot's ``--out`` before the figure's work (a model's phase features can take minutes)."""
     from troupe.fileio import check_output_path
-    from troupe.outputs.plots import IMAGE_SUFFIXES
+    from troupe.outputs.formats import IMAGE_SUFFIXES
 
     check_output_path(args.out, args.overwrite, suffixes=IMAGE_SUFFIXES)
 
@@ -219,11 +221,11 @@ def cmd_plot_curves(args: argparse.Namespace) -> None:
 
 
 def cmd_plot_beats(args: argparse.Namespace) -> None:
+    _check_image(args)
     from troupe.generate.keyframes import section_times
     from troupe.music.feature_cache import cached_music_features
     from troupe.outputs import plots
 
-    _check_image(args)
     chor, music, name, start = load_window(args)
     music = Path(args.music) if args.music else music
     if music is None:

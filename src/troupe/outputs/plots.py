@@ -24,10 +24,9 @@ from scipy.signal import argrelextrema
 
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path, check_output_path
+from troupe.outputs.formats import IMAGE_SUFFIXES
 
 _DPI = 110
-#: What a plot may be named: every figure is a PNG image.
-IMAGE_SUFFIXES = (".png",)
 
 
 def save_png(fig: Figure, out: str | os.PathLike, overwrite: bool = True) -> Path:

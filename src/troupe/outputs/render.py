@@ -42,15 +42,14 @@ from matplotlib.transforms import IdentityTransform
 from tqdm import tqdm
 
 from troupe.errors import TroupeError
-from troupe.constants import MAX_VIDEO_SIDE
 from troupe.fileio import atomic_path, check_output_path
+from troupe.outputs.formats import VIDEO_SUFFIXES, check_video_size
 from troupe.outputs.camera import CAMERA_NAMES, NEAR, Camera, camera_path, draw_order, padded_bounds
 from troupe.outputs.palette import dancer_rgb, limb_shades
 from troupe.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 
 #: What ``render_video`` writes, by suffix: H.264 in mp4 (the bundled ffmpeg has VP9/Opus for .webm, but
 #: the encoder and the music's codec here are H.264/AAC's; .gif could hold no music).
-VIDEO_SUFFIXES = (".mp4",)
 
 HEAD_RADIUS = 0.11  # metres, drawn around the head joint pushed 60% further along the neck-head bone
 _SHADOW_RADII = (0.18, 0.26, 0.34, 0.42)  # metres; stacked translucent discs give a soft edge
@@ -361,15 +360,6 @@ def check_joints(joints: np.ndarray) -> np.ndarray:
     if not np.isfinite(arr).all():
         raise TroupeError("joints contain NaN or infinite values")
     return arr
-
-
-def check_video_size(width: int, height: int) -> None:
-    """TroupeError (one line, naming ``--width`` / ``--height``) unless both are even whole numbers of
-    pixels from 16 to :data:`troupe.constants.MAX_VIDEO_SIDE` (H.264 with yuv420p needs even sides)."""
-    for name, value in (("width", width), ("height", height)):
-        if not isinstance(value, int) or not 16 <= value <= MAX_VIDEO_SIDE or value % 2:
-            raise TroupeError(f"--{name} must be an even number of pixels from 16 to {MAX_VIDEO_SIDE}, "
-                              f"got {value!r}")
 
 
 def check_music(music_path: str | os.PathLike | None) -> Path | None:

@@ -37,10 +37,10 @@ from troupe import skeleton
 from troupe.errors import TroupeError
 from troupe.fileio import atomic_path, check_output_path
 from troupe.outputs import render
+from troupe.outputs.formats import PAGE_SUFFIXES
 from troupe.outputs.palette import DANCER_COLORS, dancer_rgb, limb_shades
 
 #: What the viewer page may be named (the first is what troupe writes).
-PAGE_SUFFIXES = (".html", ".htm")
 
 _TEMPLATE = "viewer_template.html"
 _STEP_M = 0.001  # quantisation step of the stored positions, metres
