@@ -123,25 +123,6 @@ def test_feet_stay_planted_across_jumps(gen, song, database, monkeypatch):
     np.testing.assert_allclose(dance.joints, skeleton.smpl_to_joints(dance.smpl_poses, dance.root_trans), atol=1e-6)
 
 
-def test_a_jump_keeps_the_planted_toes(db):
-    """The search takes an entry whose planted toes are the dancer's (toe_state), where one exists."""
-    search = matching.Search(db, matching.MatchSettings())
-    states = matching.toe_state(db.contacts[db.entries])
-    present = set(np.unique(states).tolist())
-    assert {1, 2, 3} <= present
-    rng = np.random.default_rng(1)
-    picks = rng.choice(len(db.entries), 40, replace=False)
-    query = search.weighted({k: db.blocks[k][picks] * db.scales[k] for k in db.blocks})
-    for want in range(4):
-        best = search.nearest(query, toes=np.full(len(picks), want))
-        if want in present:
-            assert np.all(states[best] == want)
-        else:  # no entry has it: the nearest of the others, as without the constraint
-            assert np.array_equal(best, search.nearest(query))
-    free = search.nearest(query)
-    assert np.array_equal(free, picks)  # without the constraint each query finds itself
-
-
 def test_both_engines_hit_the_keyframes(gen, song, database, tmp_path):
     keys = {"keyframes": [{"time": 0.0, "positions": [[-1, 0], [1, 0]]},
                           {"time": 4.0, "positions": [[-2, 1], [2, 1]]},

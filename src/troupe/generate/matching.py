@@ -36,7 +36,7 @@ import torch
 from tqdm import tqdm
 
 from troupe import skeleton, spill
-from troupe.generate import footlock, motion_db
+from troupe.generate import motion_db
 from troupe.generate.motion_db import MUSIC_AHEAD, MotionDatabase
 from troupe.generate.windows import window_starts
 from troupe.model.phase import PhaseParams, dancer_noise, window_latents
@@ -86,15 +86,6 @@ class MatchSettings:
 
 
 # ----------------------------------------------------------------------------- pieces
-def toe_state(contacts: np.ndarray) -> np.ndarray:
-    """Which toes are planted, as one code (...,) int64 in 0-3 (1: the left, 2: the right), from contact labels
-    (..., 4) in the order of :data:`troupe.skeleton.FOOT_JOINTS`. A jump keeps it: a toe planted before the
-    jump is planted after it and stays where it is (foot locking holds it across), and a foot in the air stays
-    in the air, so no planted foot is dragged by a transition's blend (the data's planted toes never slide)."""
-    toes = footlock.toe_contacts(contacts)
-    return (toes[..., 0].astype(np.int64) + 2 * toes[..., 1]).astype(np.int64)
-
-
 def yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
     """Rotations (..., 3, 3) about +y by ``yaw`` (...,) radians (+z toward +x: a heading grows by ``yaw``)."""
     c, s = torch.cos(yaw), torch.sin(yaw)
@@ -175,7 +166,6 @@ class Search:
         self.axes = axes.flip(1)[:, :min(keep, SEARCH_DIMS)].contiguous()
         self.projected = (centred @ self.axes).contiguous()
         self.norms = self.projected.square().sum(1)
-        self.toes = torch.from_numpy(toe_state(db.contacts[db.entries]))
         self.clip_range = np.stack((np.searchsorted(db.clip_of[db.entries], np.arange(db.num_clips)),
                                     np.searchsorted(db.clip_of[db.entries], np.arange(db.num_clips), "right")), 1)
 
@@ -185,10 +175,9 @@ class Search:
                                                 for k in self.names], axis=1))
 
     def nearest(self, query: torch.Tensor, exclude_clip: np.ndarray | None = None,
-                travel: tuple[np.ndarray, np.ndarray] | None = None, toes: np.ndarray | None = None) -> np.ndarray:
+                travel: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Best entry (m,) for each query (m, K); ``exclude_clip`` (m,) bars one clip per query; ``travel``:
-        (wanted travel blocks (m, 6), their weight (m,) in [0, 1]) adds each query's travel cost; ``toes``
-        (m,) the :func:`toe_state` an entry must have (one with another is taken only where none has it)."""
+        (wanted travel blocks (m, 6), their weight (m,) in [0, 1]) adds each query's travel cost."""
         q_all = (query - self.mean) @ self.axes
         if travel is not None:
             want = torch.from_numpy(self.db.standardise("travel", travel[0]) * self.travel_gain)
@@ -202,9 +191,6 @@ class Search:
                 t = want[i:i + b]
                 far = torch.addmm(self.travel.square().sum(1)[None], t, self.travel.T, alpha=-2.0)
                 dist += alpha[i:i + b, None] * (far + t.square().sum(1, keepdim=True))
-            if toes is not None:
-                other = self.toes[None] != torch.from_numpy(np.asarray(toes[i:i + b], np.int64))[:, None]
-                dist.masked_fill_(other & ~other.all(1, keepdim=True), math.inf)
             if exclude_clip is not None:
                 for row, c in enumerate(exclude_clip[i:i + b]):
                     lo, hi = self.clip_range[c]
@@ -319,7 +305,7 @@ def match(model, db: MotionDatabase, features: np.ndarray, beats: np.ndarray, po
             travel = (wanted_travel(away, head, settings.home_tau_s * fps), pull)
             query = search.weighted(blocks)
             clip = db.clip_of[cur]
-            best = search.nearest(query, exclude_clip=clip, travel=travel, toes=toe_state(db.contacts[cur]))
+            best = search.nearest(query, exclude_clip=clip, travel=travel)
             cost = search.cost_of(query, best) + pull * search.travel_cost(travel[0], best)
             cont = continuation(db, cur)
             can_stay = (cont >= 0) & (run + k <= max_run)
