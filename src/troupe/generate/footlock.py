@@ -22,6 +22,11 @@ than 2 m/s (the data: 0.8 %); with a 5 cm leash, 4.1 m/s and 1.4 %, for a little
    the same way), the bone lengths are kept exactly, and the ankle keeps its world
    orientation, so the foot does not turn.
 
+The match engine's clips come with the data's planted toes, which do not move at all, so for them the toe is
+held instead (``toe_contact``): the whole foot moves by the toe's correction, the toe stands on the floor, the
+hold starts on the frame the foot lands on (:func:`with_touchdown`), there is no leash, and the solve runs in
+float64 (``exact``).
+
 Nothing else of the pose changes: only the hip, knee and ankle rotations of a leg that is
 locked (or blending) at that frame, and the root height where a drop is needed.
 """
