@@ -236,6 +236,8 @@ class DanceGenerator:
                     with_joints=True, fps=self.cfg.fps, floor=opts.ground, release=footlock.RELEASE_LIFT_M,
                     **self._lock_feet(contacts, part, neural))
                 spill.release(poses, joints)
+            if len(pushed):  # the solved legs may reach a neighbour again: the bodies win over the last of the hold
+                joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
         return Choreography(poses, root, joints, self.cfg.fps, meta)
 
     @staticmethod

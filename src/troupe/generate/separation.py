@@ -82,20 +82,30 @@ BODY_PUSH_SIGMA = 4.0
 BODY_PUSH_REACH = int(4.0 * BODY_PUSH_SIGMA + 0.5)
 
 
+#: Rounds of :func:`separate_bodies`' passes: a round that ends with bodies still touching (a dense crowd's
+#: outstretched arms: 64 match-engine dancers on keyframed formations) starts again from every frame and dancer.
+SEPARATION_ROUNDS = 3
+
+
 def separate_bodies(joints: np.ndarray, root: np.ndarray, iterations: int = 64, step: float = 0.12,
                     in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Move dancers apart wherever their capsule bodies intersect (troupe.metrics' TIF test).
 
     Per iteration, every intersecting (frame, i, j) pushes i and j ``step`` m apart along their
     pelvis separation; the pushes are smoothed over time (BODY_PUSH_SIGMA frames) so nobody jitters.
+    Each later iteration looks only near the last pushes; after ``iterations`` of them with bodies still
+    touching, a new round looks at every frame again (at most SEPARATION_ROUNDS rounds).
     Returns new joints (n, t, 24, 3) and root (n, t, 3); the poses are unchanged. ``in_place``
     moves ``joints`` itself (for a scratch array: it is read and written in blocks, never whole).
     """
     from troupe.metrics import intersecting_pairs
 
     joints, root = (joints if in_place else joints.copy()), root.copy()
-    frames, who = np.arange(joints.shape[1]), np.arange(joints.shape[0])
-    for _ in range(iterations):
+    every = np.arange(joints.shape[1]), np.arange(joints.shape[0])
+    frames, who = every
+    for it in range(SEPARATION_ROUNDS * iterations):
+        if it and it % iterations == 0:  # a round ended with bodies still touching: look everywhere again
+            frames, who = every
         hits = _hits_in_blocks(joints, who, frames, intersecting_pairs)
         if len(hits) == 0:
             break
