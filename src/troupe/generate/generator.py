@@ -228,17 +228,26 @@ class DanceGenerator:
         placed = root.copy()
         joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
         if opts.foot_lock and not neural:  # the database's feet stay exactly planted where bodies were pushed apart
-            pushed = np.flatnonzero(np.abs(root - placed).max(axis=(1, 2)) > 0)
-            size = max(1, CHUNK_DANCER_FRAMES // max(total, 1))
-            for part in (pushed[i:i + size] for i in range(0, len(pushed), size)):
-                poses[part], root[part], joints[part] = footlock.foot_lock(
-                    np.asarray(poses[part]), root[part], footlock.leg_contacts(np.asarray(contacts[part])),
-                    with_joints=True, fps=self.cfg.fps, floor=opts.ground, release=footlock.RELEASE_LIFT_M,
-                    **self._lock_feet(contacts, part, neural))
-                spill.release(poses, joints)
-            if len(pushed):  # the solved legs may reach a neighbour again: the bodies win over the last of the hold
-                joints, root = separate_bodies(joints, root, in_place=spill.is_spilled(joints))
+            joints, root = self._relock_pushed(poses, root, joints, contacts, placed, opts.ground)
         return Choreography(poses, root, joints, self.cfg.fps, meta)
+
+    def _relock_pushed(self, poses: np.ndarray, root: np.ndarray, joints: np.ndarray, contacts: np.ndarray,
+                       placed: np.ndarray, floor: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The match engine's feet locked again on the dancers the body separation moved (``root`` (n, T, 3)
+        differs from ``placed``), then the bodies separated once more: the solved legs may reach a neighbour,
+        and the bodies win over the last of the hold. ``poses`` (n, T, 72) is updated in place; returns
+        ``(joints, root)``."""
+        pushed = np.flatnonzero(np.abs(root - placed).max(axis=(1, 2)) > 0)
+        if not len(pushed):
+            return joints, root
+        size = max(1, CHUNK_DANCER_FRAMES // max(root.shape[1], 1))
+        for part in (pushed[i:i + size] for i in range(0, len(pushed), size)):
+            poses[part], root[part], joints[part] = footlock.foot_lock(
+                np.asarray(poses[part]), root[part], footlock.leg_contacts(np.asarray(contacts[part])),
+                with_joints=True, fps=self.cfg.fps, floor=floor, release=footlock.RELEASE_LIFT_M,
+                **self._lock_feet(contacts, part, neural=False))
+            spill.release(poses, joints)
+        return separate_bodies(joints, root, in_place=spill.is_spilled(joints))
 
     @staticmethod
     def _lock_feet(contacts: np.ndarray, part, neural: bool) -> dict:
